@@ -1,0 +1,33 @@
+"""gearjax: differentiable dynamics of cylindrical geared rotor systems in JAX.
+
+Implements Yu, Mechefske & Timusk (2017), Mech. Mach. Theory 107:105-122:
+Timoshenko shafts, lumped bearings, a 3D gear mesh with time-varying stiffness
+and transmission-error and eccentricity excitations. SI units throughout.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from ._assembly import Matrices as Matrices  # noqa: E402
+from ._assembly import assemble as assemble
+from ._geometry import PairGeometry as PairGeometry  # noqa: E402
+from ._geometry import gear_blank_inertia as gear_blank_inertia
+from ._geometry import pair_geometry as pair_geometry
+from ._mesh import averaged_structure_vector as averaged_structure_vector  # noqa: E402
+from ._mesh import local_frame as local_frame
+from ._mesh import pair_transform as pair_transform
+from ._mesh import structure_vector as structure_vector
+from ._mesh import structure_vector_local as structure_vector_local
+from ._modal import CampbellResult as CampbellResult  # noqa: E402
+from ._modal import ModalResult as ModalResult
+from ._modal import campbell as campbell
+from ._modal import modal as modal
+from ._modal import natural_frequencies as natural_frequencies
+from ._model import Bearing as Bearing  # noqa: E402
+from ._model import Disk as Disk
+from ._model import GearPair as GearPair
+from ._model import Shaft as Shaft
+from ._model import System as System
+from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402
+from ._validation import ModelError as ModelError  # noqa: E402

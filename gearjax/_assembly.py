@@ -1,0 +1,118 @@
+"""Global assembly of M, K, G (SPEC §1–4, 9; Eq. 2, 3, 21-a, 22, 25).
+
+The system's DOF are every shaft node's (x, y, z, θx, θy, θz), shaft after
+shaft (Eq. 1). The mesh of pair p enters as kg·V0 V0ᵀ on its two gear nodes
+(Eq. 25); ``Matrices`` keeps the mesh apart so that the time-varying kg(t) of
+the dynamics multiplies the same vectors.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._geometry import pair_geometry
+from ._mesh import averaged_structure_vector
+from ._shaft import shaft_matrices
+
+
+class Matrices(eqx.Module):
+    """The assembled system at one speed.
+
+    - ``mass`` M and ``stiffness`` K of shafts, disks and bearings (no mesh);
+    - ``gyroscopic`` Σ_j Ω_j G_j at the system's speed (skew-symmetric);
+    - ``bearing_damping``: the bearings' diagonal damping;
+    - ``mesh_vectors``: V0 of each pair placed on the global DOF, (pairs, q);
+    - ``mean_mesh_stiffness``: the averaged-model kg of each pair [N/m].
+    """
+
+    mass: Float[Array, "q q"]
+    stiffness: Float[Array, "q q"]
+    gyroscopic: Float[Array, "q q"]
+    bearing_damping: Float[Array, "q q"]
+    mesh_vectors: Float[Array, "pairs q"]
+    mean_mesh_stiffness: Float[Array, " pairs"]
+
+    def mesh_stiffness_matrix(self, kg=None) -> Float[Array, "q q"]:
+        """Σ_p kg_p V0_p V0_pᵀ (Eq. 25), at the mean stiffness unless ``kg`` is given."""
+        kg = self.mean_mesh_stiffness if kg is None else kg
+        return jnp.einsum("p,pi,pj->ij", kg, self.mesh_vectors, self.mesh_vectors)
+
+    def total_stiffness(self, kg=None) -> Float[Array, "q q"]:
+        return self.stiffness + self.mesh_stiffness_matrix(kg)
+
+
+def mean_mesh_stiffness(pair, geometry):
+    """Averaged-model mesh stiffness [N/m]: kg, or k0·L̄ with L̄ = b εα / cos βb (Eq. 27)."""
+    if pair.stiffness_model == "constant":
+        return pair.mesh_stiffness
+    mean_length = pair.face_width * geometry.contact_ratio_transverse / jnp.cos(
+        geometry.base_helix_angle
+    )
+    return pair.stiffness_per_length * mean_length
+
+
+def pair_dofs(system, pair) -> np.ndarray:
+    """Global indices of the pair's 12 DOF (gear 1's six, then gear 2's)."""
+    d1, d2 = system.disks[pair.driving], system.disks[pair.driven]
+    a, b = system.dof(d1.shaft, d1.node), system.dof(d2.shaft, d2.node)
+    return np.concatenate([np.arange(a, a + 6), np.arange(b, b + 6)])
+
+
+def pair_rotation(system, pair) -> int:
+    """Sense of the driving gear's spin (+1 about +Z), which selects Eq. 6–7's branch."""
+    sign = system.shaft_spin_signs()[system.disks[pair.driving].shaft]
+    return sign if sign != 0 else 1
+
+
+def pair_state(system, pair):
+    """Geometry, rotation sense and global DOF of a pair: what the mesh stages need."""
+    rotation = pair_rotation(system, pair)
+    return pair_geometry(pair, rotation), rotation, pair_dofs(system, pair)
+
+
+def assemble(system, shear: bool = True) -> Matrices:
+    """Assemble M, K (without mesh), G at the system speed, and the mesh vectors.
+
+    **Arguments**
+    - ``system``: a ``System``.
+    - ``shear``: False gives Euler–Bernoulli shaft elements (Φ = 0).
+    """
+    q = system.n_dof
+    M = jnp.zeros((q, q))
+    K = jnp.zeros((q, q))
+    G = jnp.zeros((q, q))
+    C = jnp.zeros((q, q))
+    spins = system.shaft_speeds()
+    for j, shaft in enumerate(system.shafts):
+        Ms, Ks, Gs = shaft_matrices(shaft, shear)
+        start = system.dof(j, 0)
+        block = slice(start, start + Ms.shape[0])
+        M = M.at[block, block].add(Ms)
+        K = K.at[block, block].add(Ks)
+        G = G.at[block, block].add(spins[j] * Gs)
+    for disk in system.disks:
+        i = system.dof(disk.shaft, disk.node)
+        diag = jnp.stack([disk.mass] * 3 + [disk.transverse_inertia] * 2 + [disk.polar_inertia])
+        M = M.at[i + np.arange(6), i + np.arange(6)].add(diag)
+        gyro = spins[disk.shaft] * disk.polar_inertia
+        G = G.at[i + 3, i + 4].add(gyro).at[i + 4, i + 3].add(-gyro)
+    for bearing in system.bearings:
+        i = system.dof(bearing.shaft, bearing.node) + np.arange(6)
+        K = K.at[i, i].add(bearing.stiffness)
+        C = C.at[i, i].add(bearing.damping)
+    vectors, stiffnesses = [], []
+    for pair in system.pairs:
+        geometry, rotation, dofs = pair_state(system, pair)
+        vectors.append(jnp.zeros(q).at[dofs].set(averaged_structure_vector(pair, geometry, rotation)))
+        stiffnesses.append(mean_mesh_stiffness(pair, geometry))
+    return Matrices(
+        mass=M,
+        stiffness=K,
+        gyroscopic=G,
+        bearing_damping=C,
+        mesh_vectors=jnp.stack(vectors) if vectors else jnp.zeros((0, q)),
+        mean_mesh_stiffness=jnp.stack(stiffnesses) if stiffnesses else jnp.zeros((0,)),
+    )

@@ -1,0 +1,80 @@
+"""Input checks that name the field, its value and the valid range.
+
+Checks run on concrete values only: a model built inside ``jax.jit`` or
+``jax.vmap`` carries tracers, which were checked when the concrete model was
+built, so tracers pass through untouched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import numpy as np
+
+
+class ModelError(ValueError):
+    """An invalid model field, case name, model file or command-line argument."""
+
+
+def _is_concrete(value) -> bool:
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
+
+
+def _describe(lo, hi, lo_open, hi_open) -> str:
+    if lo is not None and hi is not None:
+        return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return "any finite number"
+
+
+def check_range(name: str, value, lo=None, hi=None, *, lo_open=False, hi_open=False, unit=""):
+    """Raise ``ModelError`` unless every element of ``value`` is finite and in range."""
+    if not _is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    valid = _describe(lo, hi, lo_open, hi_open) + (f" {unit}" if unit else "")
+    shown = arr.tolist() if arr.ndim else float(arr)
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name} = {shown} is not a finite number; valid range: {valid}")
+    bad = np.zeros(arr.shape, bool)
+    if lo is not None:
+        bad |= (arr <= lo) if lo_open else (arr < lo)
+    if hi is not None:
+        bad |= (arr >= hi) if hi_open else (arr > hi)
+    if np.any(bad):
+        raise ModelError(f"{name} = {shown} is out of range; valid range: {valid}")
+
+
+def check_positive(name: str, value, unit=""):
+    check_range(name, value, 0.0, lo_open=True, unit=unit)
+
+
+def check_nonnegative(name: str, value, unit=""):
+    check_range(name, value, 0.0, unit=unit)
+
+
+def check_index(name: str, value: int, count: int, what: str):
+    """An index into ``count`` things (nodes, shafts, gears)."""
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
+        raise ModelError(f"{name} = {value!r} must be an integer {what} index in [0, {count - 1}]")
+    if not 0 <= value < count:
+        raise ModelError(
+            f"{name} = {value} does not exist: valid {what} indices are 0 to {count - 1}"
+        )
+
+
+def check_shape(name: str, value, shape: tuple[int, ...]):
+    if not _is_concrete(value):
+        return
+    got = np.shape(value)
+    if got != shape:
+        raise ModelError(f"{name} has shape {got}; expected {shape}")
+
+
+def deg(x) -> float:
+    """Degrees from radians, for messages."""
+    return float(np.degrees(x)) if _is_concrete(x) else math.nan
