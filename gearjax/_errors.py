@@ -22,24 +22,39 @@ def _f(x):
 
 
 class HarmonicProfile(eqx.Module):
-    """e(s) = amplitude · sin(2π·order·s/pbt + phase): a harmonic of the mesh position.
+    """A harmonic error of amplitude ``amplitude`` [m], ``phase`` [rad], ``order`` (1 = mesh).
 
-    ``amplitude`` [m] (the paper's ef = 10 µm is the sum of both gears'),
-    ``phase`` [rad], ``order`` the harmonic of the base pitch (1 = mesh frequency).
+    ``form = "profile"``: a flank undulation e(s) = A sin(2π·order·s/pbt + phase) at
+    every contact point, averaged along the contact lines like any profile error
+    (a helical pair with εβ near an integer averages it almost away).
+    ``form = "transmission"``: the line-averaged error itself is the harmonic,
+    ē(ξ) = A sin(2π·order·ξ/pbt + phase) — the 2D reading of the paper's single
+    "ef" amplitude (SPEC §12 point 5).
     """
 
     amplitude: Float[Array, ""] = eqx.field(converter=_f, default=0.0)
     phase: Float[Array, ""] = eqx.field(converter=_f, default=0.0)
     order: int = eqx.field(static=True, default=1)
+    form: str = eqx.field(static=True, default="profile")
 
     def __check_init__(self):
         check_nonnegative("profile_error.amplitude", self.amplitude, "m")
         check_range("profile_error.phase", self.phase, unit="rad")
+        if self.form not in ("profile", "transmission"):
+            raise ModelError(f"profile_error.form = {self.form!r}; valid values: profile, transmission")
         if not isinstance(self.order, int) or self.order < 1:
             raise ModelError(f"profile_error.order = {self.order!r}; valid range: integer >= 1")
 
     def __call__(self, s, base_pitch, active_length):
+        if self.form == "transmission":
+            return 0.0 * s
         return self.amplitude * jnp.sin(2 * jnp.pi * self.order * s / base_pitch + self.phase)
+
+    def mean_error(self, xi, base_pitch):
+        """The prescribed line-averaged error ē(ξ) of the "transmission" form [m]."""
+        if self.form != "transmission":
+            return 0.0 * xi
+        return self.amplitude * jnp.sin(2 * jnp.pi * self.order * xi / base_pitch + self.phase)
 
 
 class TipRelief(eqx.Module):

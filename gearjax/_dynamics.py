@@ -1,0 +1,228 @@
+"""Time-domain dynamics of Eq. 22 in (truncated) flexible modal coordinates, with diffrax.
+
+Pipeline: ``reduce`` (modes of M, K + k̄g V0V0ᵀ, damping, projected forces, once
+per design) → ``acceleration`` (mesh state kg(t), ē(t) → F0, F1, F2 → solve for
+η̈) → ``integrate`` (diffrax) → ``_response`` (DTE, mesh force, LOA/OLOA motion).
+
+Rigid-body modes: the free axial and torsional motions (kzz = kθzθz = 0) are
+dropped from the basis. That is exact here: balanced torques, the mesh (V0ᵀφ = 0
+for a rigid mode), eccentricity forces (x, y only) and Rayleigh damping load
+none of them, so the response is the motion about the mean rotation (SPEC §9).
+
+Modal truncation keeps the flexible modes below ``cutoff_hz``; the step size
+then follows the highest retained mode, not the shafts' axial and torsional
+modes at tens of kHz. ``tests/test_dynamics.py`` checks convergence with the
+cut-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._assembly import assemble, pair_state
+from ._excitation import (
+    contact_length_at,
+    eccentricity_deviation,
+    eccentricity_force,
+    eccentricity_mass_row,
+    mesh_position,
+    mesh_stiffness_at,
+    profile_misalignment_integral,
+)
+from ._modal import mass_normalised_modes, rigid_body_count
+from ._validation import ModelError
+
+COUPLINGS = ("full", "simplified")
+
+
+class Reduced(eqx.Module):
+    """A design in flexible modal coordinates u = Φ η (mass-normalised Φ).
+
+    The displacement is u = u_s + Φ η: ``static`` u_s solves K̄ u_s = F0 exactly
+    (all flexible modes, so truncation does not distort the mean load), and η
+    is the dynamic part in the retained modes. ``frequencies`` ω [rad/s] with the
+    mean mesh stiffness; ``damping`` the modal C + G (n×n) at the system speed;
+    ``mesh_modal`` Φᵀ V0 per pair and ``static_approach`` V0ᵀ u_s; ``mean_kg`` k̄g;
+    ``mesh_damping`` c of the mesh damper; ``gear_rows`` Φ's rows (x, y, θz) per
+    disk and ``gear_static`` u_s at them; ``spins`` the signed Ω of each disk's shaft.
+    """
+
+    system: object
+    modes: Float[Array, "q n"]
+    frequencies: Float[Array, " n"]
+    damping: Float[Array, "n n"]
+    mesh_modal: Float[Array, "pairs n"]
+    mean_kg: Float[Array, " pairs"]
+    mesh_damping: Float[Array, " pairs"]
+    static: Float[Array, " q"]
+    static_approach: Float[Array, " pairs"]
+    gear_rows: Float[Array, "disks 3 n"]
+    gear_static: Float[Array, "disks 3"]
+    spins: Float[Array, " disks"]
+    decay_rate: Float[Array, ""]
+
+
+def static_load(system) -> Float[Array, " q"]:
+    """F0 (Eq. 21-c): T1 on θz of the first pair's driving gear, in its sense of rotation,
+    and the balancing T2 = T1·Z2/Z1 on the driven gear, of the same sign about +Z
+    (the gears turn in opposite senses, so T2 resists the driven gear's rotation)."""
+    f = jnp.zeros(system.n_dof)
+    if not system.pairs:
+        return f
+    pair = system.pairs[0]
+    _, rotation, dofs = pair_state(system, pair)
+    t1 = rotation * system.torque
+    return f.at[dofs[5]].add(t1).at[dofs[11]].add(t1 * pair.teeth[1] / pair.teeth[0])
+
+
+def _rayleigh(system, omega_flexible):
+    """a, b of C = aM + bK from (ω1, ζ1), (ω2, ζ2) (Eq. 23–24, standard form)."""
+    i, j = system.damping.modes
+    w1, w2 = omega_flexible[i - 1], omega_flexible[j - 1]
+    z1, z2 = system.damping.ratios[0], system.damping.ratios[1]
+    a = 2 * w1 * w2 * (z1 * w2 - z2 * w1) / (w2**2 - w1**2)
+    b = 2 * (z2 * w2 - z1 * w1) / (w2**2 - w1**2)
+    return a, b
+
+
+def _mesh_damper(system, pair, mean_kg):
+    """c = 2 ζm √(k̄g·me), me = 1/(Rb1²/Ip1 + Rb2²/Ip2) the pair's torsional mass."""
+    geometry, _, _ = pair_state(system, pair)
+    rb = geometry.base_radii
+    ip1 = system.disks[pair.driving].polar_inertia
+    ip2 = system.disks[pair.driven].polar_inertia
+    me = 1 / (rb[0] ** 2 / ip1 + rb[1] ** 2 / ip2)
+    return 2 * system.damping.mesh_ratio * jnp.sqrt(mean_kg * me)
+
+
+def mode_count(system, cutoff_hz: float) -> tuple[int, int]:
+    """(rigid-body modes, retained flexible modes below ``cutoff_hz``), from concrete values."""
+    mats = assemble(system)
+    lam, _ = mass_normalised_modes(mats.mass, mats.total_stiffness())
+    lam = np.asarray(lam)
+    n_rigid = rigid_body_count(lam)
+    f = np.sqrt(np.clip(lam[n_rigid:], 0, None)) / (2 * np.pi)
+    n_keep = int(np.sum(f < cutoff_hz))
+    if n_keep < max(system.damping.modes):
+        raise ModelError(
+            f"cutoff_hz = {cutoff_hz:g} keeps {n_keep} flexible modes, fewer than the damping "
+            f"modes {system.damping.modes}; valid: a cut-off above {f[max(system.damping.modes) - 1]:.0f} Hz"
+        )
+    return n_rigid, n_keep
+
+
+def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
+    """Project Eq. 22 on flexible modes n_rigid … n_rigid + n_keep (static counts)."""
+    mats = assemble(system)
+    lam, phi = mass_normalised_modes(mats.mass, mats.total_stiffness())
+    omega_all = jnp.sqrt(jnp.clip(lam[n_rigid:], 0.0))
+    flexible = phi[:, n_rigid:]
+    static = flexible @ ((flexible.T @ static_load(system)) / omega_all**2)
+    phi, omega = flexible[:, :n_keep], omega_all[:n_keep]
+    damping = phi.T @ (mats.gyroscopic + mats.bearing_damping) @ phi
+    pairs = system.pairs
+    mesh_damping = jnp.zeros(len(pairs))
+    if system.damping.model == "rayleigh":
+        a, b = _rayleigh(system, omega_all)
+        damping = damping + jnp.diag(a + b * omega**2)
+    else:
+        mesh_damping = jnp.stack([_mesh_damper(system, p, k) for p, k in
+                                  zip(pairs, mats.mean_mesh_stiffness)]) if pairs else mesh_damping
+    mesh_modal = mats.mesh_vectors @ phi
+    damping = damping + jnp.einsum("p,pi,pj->ij", mesh_damping, mesh_modal, mesh_modal)
+    rows, gear_static = [], []
+    for disk in system.disks:
+        i = np.array([0, 1, 5]) + system.dof(disk.shaft, disk.node)
+        rows.append(phi[i])
+        gear_static.append(static[i])
+    spins = system.shaft_speeds()
+    modal_zeta = 0.5 * jnp.diag(damping) / omega
+    return Reduced(
+        system=system,
+        modes=phi,
+        frequencies=omega,
+        damping=damping,
+        mesh_modal=mesh_modal,
+        mean_kg=mats.mean_mesh_stiffness,
+        mesh_damping=mesh_damping,
+        static=static,
+        static_approach=mats.mesh_vectors @ static,
+        gear_rows=jnp.stack(rows) if rows else jnp.zeros((0, 3, n_keep)),
+        gear_static=jnp.stack(gear_static) if rows else jnp.zeros((0, 3)),
+        spins=jnp.stack([spins[d.shaft] for d in system.disks]) if rows else jnp.zeros(0),
+        decay_rate=jnp.min(modal_zeta * omega),
+    )
+
+
+def mesh_state(reduced: Reduced, t, theta):
+    """kg(t) and the mesh excitation force k·∫e dℓ of every pair (Eq. 21-e, 25, 27).
+
+    ``theta`` are the disks' torsional perturbations θz, which enter the
+    eccentricity deviation through Φi (Eq. 17–18).
+    """
+    system = reduced.system
+    kgs, excitations = [], []
+    for p, pair in enumerate(system.pairs):
+        geometry, rotation, _ = pair_state(system, pair)
+        xi = mesh_position(t, pair, geometry, reduced.spins[pair.driving])
+        kg = mesh_stiffness_at(xi, pair, geometry, reduced.mean_kg[p])
+        integral = profile_misalignment_integral(xi, pair, geometry, rotation)
+        if pair.stiffness_model == "constant":
+            local_error = integral / contact_length_at(xi, pair, geometry)
+        else:
+            local_error = integral * pair.stiffness_per_length / kg
+        gears = (pair.driving, pair.driven)
+        disks = [system.disks[g] for g in gears]
+        phases = jnp.stack([reduced.spins[g] * t + theta[g] + d.eccentricity_phase
+                            for g, d in zip(gears, disks)])
+        ecc = jnp.stack([d.eccentricity for d in disks])
+        mean_error = local_error + eccentricity_deviation(phases, ecc, pair, geometry)
+        kgs.append(kg)
+        excitations.append(kg * mean_error)
+    return jnp.stack(kgs), jnp.stack(excitations)
+
+
+def acceleration(reduced: Reduced, t, eta, deta, coupling: str):
+    """η̈ of M ü + (C + G) u̇ + K(t) u = F0 + F1 + F2 in modal coordinates (Eq. 22).
+
+    With ``coupling="full"`` the θ̈z terms of Eq. 28 sit on the left-hand side:
+    (I + Σ_d w_d c_dᵀ) η̈ = r, w_d = m e (−sin Φ φx + cos Φ φy), c_d = φθz, solved
+    exactly (Woodbury) at every evaluation.
+    """
+    system = reduced.system
+    rows = reduced.gear_rows
+    theta = rows[:, 2] @ eta + reduced.gear_static[:, 2]
+    rate = rows[:, 2] @ deta
+    # K̄ u_s = F0 cancels the static load; the mesh keeps its fluctuation on u_s.
+    rhs = -reduced.frequencies**2 * eta - reduced.damping @ deta
+    if system.pairs:
+        kg, excitation = mesh_state(reduced, t, theta)
+        delta = reduced.mesh_modal @ eta + reduced.static_approach
+        rhs = rhs + reduced.mesh_modal.T @ (excitation - (kg - reduced.mean_kg) * delta)
+    if not system.disks:
+        return rhs
+    mass = jnp.stack([d.mass for d in system.disks])
+    ecc = jnp.stack([d.eccentricity for d in system.disks])
+    phase = reduced.spins * t + theta + jnp.stack([d.eccentricity_phase for d in system.disks])
+    fx, fy = eccentricity_force(mass, ecc, phase, reduced.spins, rate, 0.0, coupling)
+    rhs = rhs + rows[:, 0].T @ fx + rows[:, 1].T @ fy
+    if coupling == "simplified":
+        return rhs
+    mx, my = eccentricity_mass_row(mass, ecc, phase)
+    w = (mx[:, None] * rows[:, 0] + my[:, None] * rows[:, 1]).T  # (n, disks)
+    c = rows[:, 2]  # (disks, n)
+    small = jnp.eye(len(system.disks)) + c @ w
+    return rhs - w @ jnp.linalg.solve(small, c @ rhs)
+
+
+def hunting_revolutions(system) -> int:
+    """Driving-gear revolutions after which the tooth pairing repeats: Z2/gcd(Z1, Z2)."""
+    if not system.pairs:
+        return 1
+    z1, z2 = (int(round(float(z))) for z in system.pairs[0].teeth)
+    return z2 // math.gcd(z1, z2)

@@ -1,0 +1,120 @@
+"""Mesh state along the time axis: kg(t), the unloaded static transmission error and
+the eccentricity inertial forces (SPEC §7–9; Eq. 17–19, 21-d/e, 25, 27–30).
+
+A contact line m has its leading end (face side z = 0) at the transverse path
+position s_m = (ξ mod pbt) + m·pbt and runs across the face to s_m − b·tan|βb|
+(see ``_contact``); ξ = Rb1·|Ω1|·t is the mesh position. The active path of
+contact is 0 ≤ s ≤ εα·pbt, s = 0 where the driven gear's tip circle cuts the
+line of action.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._contact import contact_length
+from ._mesh import normal_angle, structure_vector
+
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
+_MAX_LINES = 8
+
+
+def mesh_position(t, pair, geometry, driving_speed):
+    """ξ(t) = Rb1·|Ω1|·t [m], the distance the contact pattern has moved (SPEC §7)."""
+    return geometry.base_radii[0] * jnp.abs(driving_speed) * t
+
+
+def contact_length_at(xi, pair, geometry):
+    """L(ξ) [m] of the pair by exact contact-line geometry (Eq. 27)."""
+    return contact_length(
+        xi,
+        eps_alpha=geometry.contact_ratio_transverse,
+        eps_beta=geometry.contact_ratio_overlap,
+        base_pitch=geometry.base_pitch,
+        face_width=pair.face_width,
+        base_helix_angle=geometry.base_helix_angle,
+        max_lines=_MAX_LINES,
+    )
+
+
+def mesh_stiffness_at(xi, pair, geometry, mean_stiffness):
+    """kg(ξ) [N/m]: k0·L(ξ) (Eq. 27), or the constant kg of a ``constant`` pair."""
+    if pair.stiffness_model == "constant":
+        return mean_stiffness + 0.0 * xi
+    return pair.stiffness_per_length * contact_length_at(xi, pair, geometry)
+
+
+def _line_segments(xi, pair, geometry):
+    """Face interval [z_lo, z_hi] ⊂ [0, b] of every contact line inside the active zone."""
+    pbt = geometry.base_pitch
+    zone = geometry.contact_ratio_transverse * pbt
+    b = pair.face_width
+    lead = jnp.mod(xi, pbt) + pbt * jnp.arange(-1, _MAX_LINES)
+    slope = jnp.abs(jnp.tan(geometry.base_helix_angle))
+    helical = slope > 1e-12
+    safe = jnp.where(helical, slope, 1.0)
+    # Line position at face z is s = lead − slope·z; keep 0 ≤ s ≤ zone.
+    z_lo = jnp.where(helical, jnp.clip((lead - zone) / safe, 0.0, b), jnp.where(lead <= zone, 0.0, b))
+    z_hi = jnp.where(helical, jnp.clip(lead / safe, 0.0, b), jnp.where(lead >= 0.0, b, 0.0))
+    return lead, slope, z_lo, jnp.maximum(z_hi, z_lo)
+
+
+def profile_misalignment_integral(xi, pair, geometry, rotation):
+    """∫ (e_f1 + e_f2 + e_m) dℓ over the contact lines [m²] (Eq. 15–16, 19, 21-e).
+
+    Gauss–Legendre points on each line's part inside the active zone; profile
+    errors are functions of the path position s, misalignment of the contact
+    point through Vm(Mj)ᵀ um, with u = active_start + s and w = z − b/2.
+    Divided by L(ξ) this is the contact-length-weighted mean ē of Eq. 25.
+    """
+    lead, slope, z_lo, z_hi = _line_segments(xi, pair, geometry)
+    half = 0.5 * (z_hi - z_lo)
+    z = 0.5 * (z_hi + z_lo)[:, None] + half[:, None] * _GAUSS_X[None, :]
+    s = lead[:, None] - slope * z
+    zone = geometry.contact_ratio_transverse * geometry.base_pitch
+    e = sum(shape(s, geometry.base_pitch, zone) for shape in pair.profile_errors)
+    u = geometry.active_start + s
+    w = z - 0.5 * pair.face_width
+
+    def vm(uu, ww):
+        return structure_vector(uu, ww, pair, geometry, rotation)[jnp.array([3, 4, 9, 10])]
+
+    # Vm is affine in (u, w): Vm = V_0 + u·V_u + w·V_w, so evaluate it three times only.
+    base = vm(0.0 * xi, 0.0 * xi) @ pair.misalignment
+    du = vm(1.0 + 0.0 * xi, 0.0 * xi) @ pair.misalignment - base
+    dw = vm(0.0 * xi, 1.0 + 0.0 * xi) @ pair.misalignment - base
+    e = e + base + u * du + w * dw
+    weights = half[:, None] * _GAUSS_W[None, :] / jnp.cos(geometry.base_helix_angle)
+    prescribed = sum(shape.mean_error(xi, geometry.base_pitch) for shape in pair.profile_errors
+                     if hasattr(shape, "mean_error"))
+    return jnp.sum(weights * e) + prescribed * contact_length_at(xi, pair, geometry)
+
+
+def eccentricity_deviation(phases, eccentricities, pair, geometry):
+    """ē_e = cos β·Σ_i e_i sin(Φ_i − ψ) (Eq. 18), the same at every contact point [m]."""
+    beta = normal_angle(pair, geometry)
+    psi = geometry.plane_of_action_angle
+    return jnp.cos(beta) * jnp.sum(eccentricities * jnp.sin(phases - psi))
+
+
+def eccentricity_force(mass, eccentricity, phase, spin, rate, accel, coupling: str):
+    """Eccentricity inertial force (Fx, Fy) on a gear centre [N] (Eq. 28–30).
+
+    ``phase`` Φ = Ω t + θz + θe, ``spin`` the signed Ω, ``rate`` θ̇z, ``accel`` θ̈z.
+    ``coupling="full"`` gives m e [(Ω+θ̇z)² cos Φ + θ̈z sin Φ, (Ω+θ̇z)² sin Φ − θ̈z cos Φ]
+    (Eq. 28); ``"simplified"`` the standard centrifugal term m e Ω² (cos Φ, sin Φ)
+    (Eq. 30). The dynamics move the θ̈z part to the left-hand side (pass accel=0
+    there and use ``eccentricity_mass_row``).
+    """
+    c, s = jnp.cos(phase), jnp.sin(phase)
+    if coupling == "simplified":
+        return mass * eccentricity * spin**2 * jnp.stack([c, s])
+    w2 = (spin + rate) ** 2
+    return mass * eccentricity * jnp.stack([w2 * c + accel * s, w2 * s - accel * c])
+
+
+def eccentricity_mass_row(mass, eccentricity, phase):
+    """Coefficient of θ̈z in the (x, y) equations once moved to the left (Eq. 28):
+    m ẍ − m e sin Φ θ̈z … and m ÿ + m e cos Φ θ̈z …, i.e. m e (−sin Φ, cos Φ)."""
+    return mass * eccentricity * jnp.stack([-jnp.sin(phase), jnp.cos(phase)])

@@ -1,0 +1,276 @@
+"""Steady-state simulation: integrate Eq. 22 with diffrax, discard the transient, and
+reduce whole hunting periods to the outputs of SPEC §10.
+
+Outputs (all about the mean, over whole hunting periods of the driving gear):
+- DTE(t) = V0ᵀ u(t), the dynamic transmission error along the contact normal
+  (SPEC §10); ``dte_transverse`` is the same divided by cos βb. With the sign
+  conventions of Eq. 7 and 11, V0ᵀu is negative under a driving torque (on rigid
+  supports the static value is −T1/(Rb1·kg)); RMS and peak-to-peak are of the
+  dynamic part DTE − mean.
+- mesh force F(t) = −[kg(t)(V0ᵀu − ē) + c V0ᵀu̇], positive in compression
+  (T1/Rb1 static).
+- gear-centre displacements along the line of action (U, "LOA") and off it
+  (V, "OLOA"): rows of T applied to (x, y, z) of each gear.
+
+Transient rule: integration starts at rest in the static deflection under F0 and
+the mean mesh stiffness; the first max(``settle_revolutions`` revolutions,
+``settle_time_constants``/σmin) — σmin = min ζk ωk of the retained modes — are
+discarded, rounded up to whole revolutions, so that a free transient has decayed
+by e^-8 (3e-4) before the analysed window starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._assembly import pair_state
+from ._dynamics import COUPLINGS, acceleration, hunting_revolutions, mesh_state, mode_count, reduce
+from ._mesh import local_frame
+from ._validation import ModelError, check_positive
+
+
+class IntegrationError(RuntimeError):
+    """The time integration failed (step size collapse, max steps, non-finite state)."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Integration settings (static: they fix the shape of the computation).
+
+    ``cutoff_hz``: keep flexible modes below it (None: 2.5× the highest mesh
+    frequency of the run, at least 3 kHz). ``rtol``/``atol``: diffrax PID
+    tolerances on the scaled state (ωη, η̇). ``periods``: hunting periods analysed.
+    ``samples_per_mesh``: output samples per mesh period. ``solver``: "tsit5"
+    (explicit, default) or "kvaerno5" (implicit).
+    """
+
+    coupling: str = "full"
+    cutoff_hz: float | None = None
+    rtol: float = 1e-7
+    atol: float = 1e-13
+    periods: int = 1
+    samples_per_mesh: int = 32
+    settle_revolutions: int = 2
+    settle_time_constants: float = 8.0
+    solver: str = "tsit5"
+    max_steps: int | None = None
+
+    def __post_init__(self):
+        if self.coupling not in COUPLINGS:
+            raise ModelError(f"coupling = {self.coupling!r}; valid values: {', '.join(COUPLINGS)}")
+        if self.solver not in _SOLVERS:
+            raise ModelError(f"solver = {self.solver!r}; valid values: {', '.join(_SOLVERS)}")
+        check_positive("rtol", self.rtol)
+        check_positive("atol", self.atol)
+        for name in ("periods", "samples_per_mesh", "settle_revolutions"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ModelError(f"{name} = {value!r}; valid range: integer >= 1")
+
+
+_SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
+
+
+def _driving_speed(system):
+    """|Ω| of the first pair's driving gear [rad/s]."""
+    return jnp.abs(system.shaft_speeds()[system.disks[system.pairs[0].driving].shaft])
+
+
+def _time_grid(system, reduced, settings: Settings, run: Plan):
+    revolution = 2 * jnp.pi / _driving_speed(system)
+    settle = jnp.maximum(settings.settle_revolutions * revolution,
+                         settings.settle_time_constants / reduced.decay_rate)
+    start = jnp.ceil(settle / revolution - 1e-9) * revolution
+    window = run.revolutions * revolution
+    return start, start + window * jnp.arange(run.samples) / run.samples
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The static shape of a run: retained modes, step budget, analysed window."""
+
+    n_rigid: int
+    n_keep: int
+    max_steps: int
+    revolutions: int
+    samples: int
+
+
+def _outputs(reduced, ts, eta, deta):
+    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times."""
+    system = reduced.system
+    pair = system.pairs[0]
+    geometry, rotation, _ = pair_state(system, pair)
+    theta = eta @ reduced.gear_rows[:, 2].T + reduced.gear_static[:, 2]  # (time, disks)
+    kg, excitation = jax.vmap(lambda t, th: mesh_state(reduced, t, th))(ts, theta)
+    delta = eta @ reduced.mesh_modal[0] + reduced.static_approach[0]
+    ddelta = deta @ reduced.mesh_modal[0]
+    force = -(kg[:, 0] * delta - excitation[:, 0] + reduced.mesh_damping[0] * ddelta)
+    frame = local_frame(geometry.plane_of_action_angle, rotation)
+    centres = []
+    for g in (pair.driving, pair.driven):
+        disk = system.disks[g]
+        i = system.dof(disk.shaft, disk.node)
+        xyz = eta @ reduced.modes[i:i + 3].T + reduced.static[i:i + 3]  # (time, 3)
+        centres.append(xyz @ frame[:2].T)  # (time, [U, V])
+    centres = jnp.stack(centres, axis=1)  # (time, gear, [LOA, OLOA])
+    return {
+        "dte": delta,
+        "dte_transverse": delta / jnp.cos(geometry.base_helix_angle),
+        "mesh_force": force,
+        "mesh_stiffness": kg[:, 0],
+        "loa": centres[..., 0],
+        "oloa": centres[..., 1],
+    }
+
+
+def solve(system, settings: Settings, run: Plan):
+    """The pure core: one steady-state run → time histories and the solver's status.
+
+    jit/vmap/grad-able in ``system`` (its speed, torque and every float leaf).
+    """
+    reduced = reduce(system, run.n_rigid, run.n_keep)
+    omega = reduced.frequencies
+    start, ts = _time_grid(system, reduced, settings, run)
+    n = omega.shape[0]
+    y0 = jnp.zeros(2 * n)  # at rest in the static deflection u_s
+
+    def vector_field(t, y, args):
+        eta, deta = y[:n] / omega, y[n:]
+        return jnp.concatenate([omega * deta, acceleration(reduced, t, eta, deta, settings.coupling)])
+
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        _SOLVERS[settings.solver](),
+        t0=0.0,
+        t1=ts[-1],
+        dt0=None,
+        y0=y0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
+        max_steps=run.max_steps,
+        throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint(),
+    )
+    ys = solution.ys
+    eta, deta = ys[:, :n] / omega, ys[:, n:]
+    out = _outputs(reduced, ts, eta, deta)
+    out["time"] = ts - start
+    out["status"] = solution.result._value
+    out["steps"] = solution.stats["num_steps"]
+    return out
+
+
+def plan(system, settings: Settings, speeds=None) -> Plan:
+    """Static choices for a run or a batch of speeds [rad/s]: mode counts, max_steps, window."""
+    if not system.pairs:
+        raise ModelError("simulate needs at least one gear pair")
+    speeds = np.atleast_1d(np.asarray(system.speed if speeds is None else speeds, float))
+    if np.any(~np.isfinite(speeds)) or np.any(speeds <= 0):
+        raise ModelError(f"speed = {speeds.tolist()} rad/s; valid range: > 0")
+    ratio = float(_driving_speed(eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))))
+    z1 = int(round(float(system.pairs[0].teeth[0])))
+    top_mesh_hz = z1 * ratio * speeds.max() / (2 * np.pi)
+    cutoff = settings.cutoff_hz or max(2.5 * top_mesh_hz, 3000.0)
+    n_rigid, n_keep = mode_count(system, cutoff)
+    revolutions = hunting_revolutions(system) * settings.periods
+    max_steps = settings.max_steps
+    if max_steps is None:
+        # Steps scale with the duration in periods of the highest retained mode.
+        span = (settings.settle_revolutions + 3 + revolutions) * 2 * np.pi / (ratio * speeds.min())
+        max_steps = int(min(4_000_000, 200 * cutoff * span + 20_000))
+    return Plan(n_rigid, n_keep, max_steps, revolutions, revolutions * z1 * settings.samples_per_mesh)
+
+
+_solve_jit = jax.jit(solve, static_argnums=(1, 2))
+
+
+def check_status(status, steps, what: str):
+    """Raise ``IntegrationError`` for any failed run; ``what`` names the runs."""
+    status = np.atleast_1d(np.asarray(status))
+    if np.any(status != 0):
+        bad = np.flatnonzero(status != 0)
+        raise IntegrationError(
+            f"time integration failed for {what} (run index {bad.tolist()}): diffrax result codes "
+            f"{status[bad].tolist()} (max_steps reached, step size collapsed or non-finite state); "
+            "try a larger max_steps, a lower cutoff_hz or looser tolerances"
+        )
+
+
+@dataclass(frozen=True)
+class Response:
+    """One steady-state run: histories over whole hunting periods and their statistics (SI)."""
+
+    rpm: float
+    time: np.ndarray
+    dte: np.ndarray
+    dte_transverse: np.ndarray
+    mesh_force: np.ndarray
+    mesh_stiffness: np.ndarray
+    loa: np.ndarray
+    oloa: np.ndarray
+    steps: int
+    modes: int
+
+    @staticmethod
+    def rms(x):
+        x = np.asarray(x)
+        return np.sqrt(np.mean((x - x.mean(axis=0)) ** 2, axis=0))
+
+    @staticmethod
+    def peak_to_peak(x):
+        return np.ptp(np.asarray(x), axis=0)
+
+    def summary(self) -> dict:
+        return {
+            "rpm": self.rpm,
+            "dte_rms_m": float(self.rms(self.dte)),
+            "dte_pp_m": float(self.peak_to_peak(self.dte)),
+            "loa_rms_m": self.rms(self.loa).tolist(),
+            "oloa_rms_m": self.rms(self.oloa).tolist(),
+            "mesh_force_rms_n": float(self.rms(self.mesh_force)),
+            "mesh_force_mean_n": float(np.mean(self.mesh_force)),
+        }
+
+    def spectrum(self, signal: str = "dte"):
+        """One-sided amplitude spectrum (frequency [Hz], amplitude) of a history's dynamic part."""
+        x = np.asarray(getattr(self, signal))
+        x = x - x.mean(axis=0)
+        n = x.shape[0]
+        dt = self.time[1] - self.time[0]
+        amp = np.abs(np.fft.rfft(x, axis=0)) * 2 / n
+        return np.fft.rfftfreq(n, dt), amp
+
+
+def simulate(system, *, rpm=None, torque=None, settings: Settings | None = None, **options) -> Response:
+    """One steady-state time history at the system's speed (or ``rpm``) and torque.
+
+    **Arguments**
+    - ``system``: a ``System`` with at least one gear pair.
+    - ``rpm``: input-shaft speed [rpm] (overrides ``system.speed``); ``torque`` [N m].
+    - ``settings`` or keyword options of ``Settings`` (``coupling="full"|"simplified"``,
+      ``cutoff_hz``, ``rtol``, ``periods``, …).
+
+    Raises ``IntegrationError`` if the solve fails.
+    """
+    settings = settings or Settings(**options)
+    if rpm is not None:
+        check_positive("rpm", rpm, "rpm")
+        system = eqx.tree_at(lambda s: s.speed, system, jnp.asarray(rpm * np.pi / 30, dtype=float))
+    if torque is not None:
+        system = eqx.tree_at(lambda s: s.torque, system, jnp.asarray(torque, dtype=float))
+    run = plan(system, settings)
+    out = jax.device_get(_solve_jit(system, settings, run))
+    check_status(out["status"], out["steps"], f"{float(system.speed) * 30 / np.pi:g} rpm")
+    return Response(
+        rpm=float(system.speed) * 30 / np.pi,
+        time=out["time"], dte=out["dte"], dte_transverse=out["dte_transverse"],
+        mesh_force=out["mesh_force"], mesh_stiffness=out["mesh_stiffness"],
+        loa=out["loa"], oloa=out["oloa"], steps=int(out["steps"]), modes=run.n_keep,
+    )
