@@ -9,10 +9,12 @@ dropped from the basis. That is exact here: balanced torques, the mesh (V0ᵀφ 
 for a rigid mode), eccentricity forces (x, y only) and Rayleigh damping load
 none of them, so the response is the motion about the mean rotation (SPEC §9).
 
-Modal truncation keeps the flexible modes below ``cutoff_hz``; the step size
-then follows the highest retained mode, not the shafts' axial and torsional
-modes at tens of kHz. ``tests/test_dynamics.py`` checks convergence with the
-cut-off.
+Modal truncation keeps the flexible modes below ``cutoff_hz`` and adds Ritz
+vectors with the dropped modes' static flexibility along the load directions
+(mesh V0, gear centres): without them a low cut-off misses the quasi-static
+mesh compliance (at 420 rpm the Kubo DTE was 1.8 µm with a 3 kHz cut-off and
+33 µm converged); with them it converges from 1.5 kHz up (33.1673 µm vs
+33.1674 µm at 12 kHz). ``tests/test_dynamics.py`` checks convergence.
 """
 
 from __future__ import annotations
@@ -116,6 +118,33 @@ def mode_count(system, cutoff_hz: float) -> tuple[int, int]:
     return n_rigid, n_keep
 
 
+def load_directions(system, mats) -> Float[Array, "q r"]:
+    """Where the time-varying forces act: V0 of each pair, x and y of each disk."""
+    cols = [v for v in mats.mesh_vectors]
+    for disk in system.disks:
+        i = system.dof(disk.shaft, disk.node)
+        cols += [jnp.zeros(system.n_dof).at[i].set(1.0), jnp.zeros(system.n_dof).at[i + 1].set(1.0)]
+    return jnp.stack(cols, axis=1)
+
+
+def _residual_modes(system, mats, rest, rest_omega):
+    """Ritz vectors carrying the static flexibility of the dropped modes (mode acceleration).
+
+    For the load directions P, the dropped modes' static response is
+    Φr Λr⁻¹ Φrᵀ P; M-orthonormalised and K-diagonalised within the dropped
+    subspace, these vectors complete the retained modes so that a quasi-static
+    load along P (the mesh, the gear centres) is resolved exactly however low
+    the cut-off.
+    """
+    coeff = (rest.T @ load_directions(system, mats)) / rest_omega[:, None] ** 2  # (n_rest, r)
+    gram = coeff.T @ coeff
+    # Orthonormalise the coefficients (P may be rank-deficient), then diagonalise K.
+    w, v = jnp.linalg.eigh(gram)
+    basis = coeff @ (v / jnp.sqrt(jnp.maximum(w, w[-1] * 1e-14)))
+    lam, q = jnp.linalg.eigh(basis.T @ (rest_omega[:, None] ** 2 * basis))
+    return rest @ (basis @ q), jnp.sqrt(lam)
+
+
 def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
     """Project Eq. 22 on flexible modes n_rigid … n_rigid + n_keep (static counts)."""
     mats = assemble(system)
@@ -123,7 +152,9 @@ def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
     omega_all = jnp.sqrt(jnp.clip(lam[n_rigid:], 0.0))
     flexible = phi[:, n_rigid:]
     static = flexible @ ((flexible.T @ static_load(system)) / omega_all**2)
-    phi, omega = flexible[:, :n_keep], omega_all[:n_keep]
+    ritz, ritz_omega = _residual_modes(system, mats, flexible[:, n_keep:], omega_all[n_keep:])
+    phi = jnp.concatenate([flexible[:, :n_keep], ritz], axis=1)
+    omega = jnp.concatenate([omega_all[:n_keep], ritz_omega])
     damping = phi.T @ (mats.gyroscopic + mats.bearing_damping) @ phi
     pairs = system.pairs
     mesh_damping = jnp.zeros(len(pairs))

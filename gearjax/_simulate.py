@@ -43,8 +43,9 @@ class IntegrationError(RuntimeError):
 class Settings:
     """Integration settings (static: they fix the shape of the computation).
 
-    ``cutoff_hz``: keep flexible modes below it (None: 2.5× the highest mesh
-    frequency of the run, at least 3 kHz). ``rtol``/``atol``: diffrax PID
+    ``cutoff_hz``: keep flexible modes below it (None: twice the highest mesh
+    frequency of the run, at least 2 kHz), plus residual-flexibility Ritz vectors
+    for the mesh and gear-centre loads (``_dynamics._residual_modes``). ``rtol``/``atol``: diffrax PID
     tolerances on the scaled state (ωη, η̇). ``periods``: hunting periods analysed.
     ``samples_per_mesh``: output samples per mesh period. ``solver``: "tsit5"
     (explicit, default) or "kvaerno5" (implicit).
@@ -177,7 +178,7 @@ def plan(system, settings: Settings, speeds=None) -> Plan:
     ratio = float(_driving_speed(eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))))
     z1 = int(round(float(system.pairs[0].teeth[0])))
     top_mesh_hz = z1 * ratio * speeds.max() / (2 * np.pi)
-    cutoff = settings.cutoff_hz or max(2.5 * top_mesh_hz, 3000.0)
+    cutoff = settings.cutoff_hz or max(2.0 * top_mesh_hz, 2000.0)
     n_rigid, n_keep = mode_count(system, cutoff)
     revolutions = hunting_revolutions(system) * settings.periods
     max_steps = settings.max_steps
