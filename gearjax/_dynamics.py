@@ -110,11 +110,9 @@ def mode_count(system, cutoff_hz: float) -> tuple[int, int]:
     n_rigid = rigid_body_count(lam)
     f = np.sqrt(np.clip(lam[n_rigid:], 0, None)) / (2 * np.pi)
     n_keep = int(np.sum(f < cutoff_hz))
-    if n_keep < max(system.damping.modes):
-        raise ModelError(
-            f"cutoff_hz = {cutoff_hz:g} keeps {n_keep} flexible modes, fewer than the damping "
-            f"modes {system.damping.modes}; valid: a cut-off above {f[max(system.damping.modes) - 1]:.0f} Hz"
-        )
+    if len(f) < max(system.damping.modes):
+        raise ModelError(f"damping.modes = {system.damping.modes}: the system has only {len(f)} "
+                         "flexible modes")
     return n_rigid, n_keep
 
 

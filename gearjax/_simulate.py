@@ -76,6 +76,7 @@ class Settings:
 
 
 _SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
+NON_FINITE = 99  # status of a run whose state became NaN or infinite
 
 
 def _driving_speed(system):
@@ -163,7 +164,8 @@ def solve(system, settings: Settings, run: Plan):
     eta, deta = ys[:, :n] / omega, ys[:, n:]
     out = _outputs(reduced, ts, eta, deta)
     out["time"] = ts - start
-    out["status"] = solution.result._value
+    finite = jnp.all(jnp.isfinite(ys))
+    out["status"] = jnp.where(finite, solution.result._value, NON_FINITE)
     out["steps"] = solution.stats["num_steps"]
     return out
 

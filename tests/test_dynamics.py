@@ -1,0 +1,189 @@
+"""Time-domain engine against independent truths: static solve, closed forms,
+energy conservation, a frequency-response solve, other integrators."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import gearjax as gj
+from gearjax._dynamics import acceleration, mode_count, reduce, static_load
+from gearjax._errors import HarmonicProfile
+from gearjax._simulate import IntegrationError, simulate
+
+STEEL = dict(youngs_modulus=206e9, poisson_ratio=0.3, density=7850.0)
+
+
+def pair_system(*, helix_deg=0.0, kg=2e8, torque=100.0, ecc=0.0, ef=0.0, rpm=600.0,
+                bearing=1e8, stiffness_model="constant", zeta=0.03, diameter=0.04):
+    """Two shafts, a gear in the middle of each, bearings at the ends (kθz = kz = 0)."""
+    shafts = tuple(gj.Shaft(lengths=[0.1, 0.1], outer_diameters=[diameter] * 2,
+                            inner_diameters=[0.0, 0.0], elements=(2, 2), name=n, **STEEL)
+                   for n in ("driving shaft", "driven shaft"))
+    disks = (gj.Disk(mass=2.0, transverse_inertia=3e-3, polar_inertia=6e-3, shaft=0, node=2,
+                     eccentricity=ecc, name="driving gear"),
+             gj.Disk(mass=2.0, transverse_inertia=3e-3, polar_inertia=6e-3, shaft=1, node=2,
+                     name="driven gear"))
+    kb = [bearing, bearing, 0.0, 0.0, 0.0, 0.0]
+    bearings = tuple(gj.Bearing(stiffness=kb, shaft=j, node=k) for j in (0, 1) for k in (0, 4))
+    pair = gj.GearPair(teeth=[30, 30], module=0.003, pressure_angle=np.radians(20),
+                       helix_angle=np.radians(helix_deg), face_width=0.02, driving=0, driven=1,
+                       mesh_stiffness=kg, stiffness_per_length=1.2e10,
+                       stiffness_model=stiffness_model,
+                       profile_errors=(HarmonicProfile(amplitude=ef, form="transmission"),
+                                       HarmonicProfile()))
+    return gj.System(shafts=shafts, disks=disks, bearings=bearings, pairs=(pair,),
+                     speed=rpm * np.pi / 30, torque=torque,
+                     damping=gj._model.Damping(ratios=(zeta, zeta)))
+
+
+def test_static_deflection_matches_static_solve_and_rigid_closed_form():
+    """Mean DTE under T1 equals V0ᵀ K⁺ F0 (numpy pseudo-inverse) and, on rigid supports,
+    −T1/(Rb1·kg)."""
+    torque, kg = 120.0, 2e8
+    system = pair_system(torque=torque, kg=kg, bearing=1e13, diameter=0.2)
+    mats = gj.assemble(system)
+    K = np.asarray(mats.total_stiffness())
+    u = np.linalg.pinv(K, rcond=1e-12) @ np.asarray(static_load(system))
+    v0 = np.asarray(mats.mesh_vectors[0])
+    response = simulate(system, rpm=300.0, periods=1)
+    rb1 = float(gj.pair_geometry(system.pairs[0], 1).base_radii[0])
+    assert np.mean(response.dte) == pytest.approx(v0 @ u, rel=1e-6)
+    assert np.mean(response.dte) == pytest.approx(-torque / (rb1 * kg), rel=2e-3)
+    assert np.mean(response.mesh_force) == pytest.approx(torque / rb1, rel=2e-3)
+
+
+def test_transmission_error_response_matches_frequency_response():
+    """Constant kg, a harmonic ē at the mesh frequency: the DTE amplitude equals
+    |V0ᵀ (K − ω²M + iωC + iG)⁻¹ V0| kg A from a direct complex solve of the full model."""
+    amplitude = 5e-6
+    system = pair_system(ef=amplitude, torque=0.0, rpm=2400.0)
+    response = simulate(system, periods=2)
+    mats = gj.assemble(system)
+    M, K = np.asarray(mats.mass), np.asarray(mats.total_stiffness())
+    lam, phi = np.linalg.eigh(np.linalg.solve(np.linalg.cholesky(M), np.linalg.solve(
+        np.linalg.cholesky(M), K).T))
+    n_rigid = int(np.sum(lam < 1e-10 * lam.max()))
+    # Rayleigh coefficients from the first two flexible modes, as the engine does.
+    w = np.sqrt(lam[n_rigid:n_rigid + 2])
+    z = 0.03
+    a, b = 2 * w[0] * w[1] * (z * w[1] - z * w[0]) / (w[1] ** 2 - w[0] ** 2), \
+        2 * (z * w[1] - z * w[0]) / (w[1] ** 2 - w[0] ** 2)
+    C = a * M + b * K
+    G = np.asarray(mats.gyroscopic)
+    omega_m = 30 * 2400 * np.pi / 30
+    v0 = np.asarray(mats.mesh_vectors[0])
+    kg = float(mats.mean_mesh_stiffness[0])
+    # Regularise the rigid modes (unloaded) with a tiny stiffness along them.
+    H = K - omega_m**2 * M + 1j * omega_m * (C + G)
+    x = np.linalg.lstsq(H, v0 * kg * amplitude, rcond=None)[0]
+    expected_rms = abs(v0 @ x) / np.sqrt(2)
+    assert gj_rms(response.dte) == pytest.approx(expected_rms, rel=1e-2)
+
+
+def gj_rms(x):
+    x = np.asarray(x)
+    return float(np.sqrt(np.mean((x - x.mean()) ** 2)))
+
+
+def test_eccentric_gear_at_low_speed_transmits_its_runout():
+    """With free torsion (kθz = 0) and a low speed the gears follow the runout
+    kinematically: DTE ≈ ē = e1 cos βb sin(Φ1 − ψ), RMS e1 cos βb/√2 (Eq. 18)."""
+    e1 = 40e-6
+    system = pair_system(ecc=e1, torque=50.0, rpm=60.0, helix_deg=15.0)
+    response = simulate(system)
+    beta_b = float(gj.pair_geometry(system.pairs[0], 1).base_helix_angle)
+    assert gj_rms(response.dte) == pytest.approx(e1 * np.cos(beta_b) / np.sqrt(2), rel=2e-2)
+
+
+def test_coupled_and_simplified_agree_exactly_without_eccentricity():
+    system = pair_system(ef=5e-6, helix_deg=20.0, stiffness_model="contact_length", rpm=900.0)
+    full = simulate(system, coupling="full")
+    simple = simulate(system, coupling="simplified")
+    np.testing.assert_allclose(full.dte, simple.dte, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(full.oloa, simple.oloa, rtol=0, atol=1e-15)
+
+
+def _reduced(system, cutoff=4000.0):
+    n_rigid, n_keep = mode_count(system, cutoff)
+    return reduce(system, n_rigid, n_keep)
+
+
+def test_energy_is_conserved_without_damping_and_forcing():
+    """½η̇ᵀη̇ + ½Σω²η² is constant for the undamped, unforced, gyroscopic system."""
+    system = pair_system(zeta=0.0, torque=0.0, rpm=3000.0)
+    reduced = _reduced(system)
+    n = reduced.frequencies.shape[0]
+
+    def field(t, y, args):
+        return jnp.concatenate([y[n:], acceleration(reduced, t, y[:n], y[n:], "full")])
+
+    y0 = jnp.concatenate([1e-4 * jnp.ones(n) / reduced.frequencies, jnp.zeros(n)])
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, 0.02, None, y0,
+                              saveat=diffrax.SaveAt(ts=jnp.linspace(0, 0.02, 50)),
+                              stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-16),
+                              max_steps=200_000)
+    eta, deta = sol.ys[:, :n], sol.ys[:, n:]
+    energy = 0.5 * jnp.sum(deta**2, axis=1) + 0.5 * jnp.sum((reduced.frequencies * eta) ** 2, axis=1)
+    assert float(jnp.ptp(energy) / energy[0]) < 1e-7
+
+
+def test_explicit_implicit_and_scipy_integrators_agree():
+    """Tsit5, Kvaerno5 and scipy's DOP853 on the same right-hand side."""
+    system = pair_system(ecc=30e-6, ef=3e-6, helix_deg=20.0, stiffness_model="contact_length",
+                         rpm=1500.0)
+    reduced = _reduced(system, 3000.0)
+    n = reduced.frequencies.shape[0]
+
+    @jax.jit
+    def field(t, y, args=None):
+        return jnp.concatenate([y[n:], acceleration(reduced, t, y[:n], y[n:], "full")])
+
+    t1 = 0.01
+    ts = jnp.linspace(0.0, t1, 21)
+    y0 = jnp.zeros(2 * n)
+    results = []
+    for solver in (diffrax.Tsit5(), diffrax.Kvaerno5()):
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(field), solver, 0.0, t1, None, y0,
+                                  saveat=diffrax.SaveAt(ts=ts),
+                                  stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-14),
+                                  max_steps=500_000)
+        results.append(np.asarray(sol.ys @ jnp.concatenate([reduced.mesh_modal[0], jnp.zeros(n)])))
+    ref = solve_ivp(lambda t, y: np.asarray(field(t, jnp.asarray(y))), (0.0, t1), np.zeros(2 * n),
+                    method="DOP853", t_eval=np.asarray(ts), rtol=1e-10, atol=1e-14)
+    scipy_dte = ref.y.T @ np.concatenate([np.asarray(reduced.mesh_modal[0]), np.zeros(n)])
+    scale = np.max(np.abs(scipy_dte))
+    assert scale > 0
+    for dte in results:
+        assert np.max(np.abs(dte - scipy_dte)) < 1e-5 * scale
+
+
+def test_modal_truncation_converges():
+    system = pair_system(ecc=30e-6, ef=3e-6, helix_deg=20.0, stiffness_model="contact_length",
+                         rpm=1200.0)
+    coarse = simulate(system, cutoff_hz=2000.0)
+    fine = simulate(system, cutoff_hz=8000.0)
+    assert coarse.modes < fine.modes
+    assert gj_rms(coarse.dte) == pytest.approx(gj_rms(fine.dte), rel=5e-3)
+
+
+def test_failed_integration_raises():
+    with pytest.raises(IntegrationError, match="time integration failed"):
+        simulate(pair_system(ecc=30e-6, ef=3e-6), max_steps=20)
+
+
+def test_bad_settings_are_rejected_before_compiling():
+    with pytest.raises(gj.ModelError, match="coupling"):
+        simulate(pair_system(), coupling="partial")
+    with pytest.raises(gj.ModelError, match="rpm"):
+        simulate(pair_system(), rpm=-5.0)
+
+
+def test_torque_override_scales_mean_mesh_force():
+    system = pair_system(torque=10.0)
+    low = simulate(eqx.tree_at(lambda s: s.torque, system, jnp.asarray(10.0)))
+    high = simulate(system, torque=30.0)
+    assert np.mean(high.mesh_force) == pytest.approx(3 * np.mean(low.mesh_force), rel=1e-3)
