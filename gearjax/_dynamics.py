@@ -34,6 +34,7 @@ from ._excitation import (
     eccentricity_mass_row,
     mesh_position,
     mesh_stiffness_at,
+    misalignment_coefficients,
     profile_misalignment_integral,
 )
 from ._modal import mass_normalised_modes, rigid_body_count
@@ -67,6 +68,8 @@ class Reduced(eqx.Module):
     gear_static: Float[Array, "disks 3"]
     spins: Float[Array, " disks"]
     decay_rate: Float[Array, ""]
+    geometries: tuple
+    misalignment: Float[Array, "pairs 3"]
 
 
 def static_load(system) -> Float[Array, " q"]:
@@ -171,6 +174,7 @@ def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
         gear_static.append(static[i])
     spins = system.shaft_speeds()
     modal_zeta = 0.5 * jnp.diag(damping) / omega
+    states = [pair_state(system, p) for p in pairs]
     return Reduced(
         system=system,
         modes=phi,
@@ -185,6 +189,9 @@ def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
         gear_static=jnp.stack(gear_static) if rows else jnp.zeros((0, 3)),
         spins=jnp.stack([spins[d.shaft] for d in system.disks]) if rows else jnp.zeros(0),
         decay_rate=jnp.min(modal_zeta * omega),
+        geometries=tuple(g for g, _, _ in states),
+        misalignment=jnp.stack([misalignment_coefficients(p, g, r) for p, (g, r, _) in
+                                zip(pairs, states)]) if pairs else jnp.zeros((0, 3)),
     )
 
 
@@ -197,10 +204,10 @@ def mesh_state(reduced: Reduced, t, theta):
     system = reduced.system
     kgs, excitations = [], []
     for p, pair in enumerate(system.pairs):
-        geometry, rotation, _ = pair_state(system, pair)
+        geometry = reduced.geometries[p]
         xi = mesh_position(t, pair, geometry, reduced.spins[pair.driving])
         kg = mesh_stiffness_at(xi, pair, geometry, reduced.mean_kg[p])
-        integral = profile_misalignment_integral(xi, pair, geometry, rotation)
+        integral = profile_misalignment_integral(xi, pair, geometry, reduced.misalignment[p])
         if pair.stiffness_model == "constant":
             local_error = integral / contact_length_at(xi, pair, geometry)
         else:

@@ -60,13 +60,29 @@ def _line_segments(xi, pair, geometry):
     return lead, slope, z_lo, jnp.maximum(z_hi, z_lo)
 
 
-def profile_misalignment_integral(xi, pair, geometry, rotation):
+def misalignment_coefficients(pair, geometry, rotation):
+    """(a, b_u, b_w) with em(Mj) = a + b_u·u + b_w·w = Vm(Mj)ᵀ um (Eq. 15–16).
+
+    Vm, the bending-slope entries of V(Mj), is affine in the contact point, so
+    three evaluations give it everywhere; computed once per design.
+    """
+
+    def em(u, w):
+        v = structure_vector(u, w, pair, geometry, rotation)
+        return v[jnp.array([3, 4, 9, 10])] @ pair.misalignment
+
+    zero = 0.0 * pair.face_width
+    base = em(zero, zero)
+    return jnp.stack([base, em(zero + 1.0, zero) - base, em(zero, zero + 1.0) - base])
+
+
+def profile_misalignment_integral(xi, pair, geometry, misalignment):
     """∫ (e_f1 + e_f2 + e_m) dℓ over the contact lines [m²] (Eq. 15–16, 19, 21-e).
 
     Gauss–Legendre points on each line's part inside the active zone; profile
     errors are functions of the path position s, misalignment of the contact
-    point through Vm(Mj)ᵀ um, with u = active_start + s and w = z − b/2.
-    Divided by L(ξ) this is the contact-length-weighted mean ē of Eq. 25.
+    point (``misalignment_coefficients``), with u = active_start + s and
+    w = z − b/2. Divided by L(ξ) this is the contact-length-weighted mean ē of Eq. 25.
     """
     lead, slope, z_lo, z_hi = _line_segments(xi, pair, geometry)
     half = 0.5 * (z_hi - z_lo)
@@ -76,15 +92,7 @@ def profile_misalignment_integral(xi, pair, geometry, rotation):
     e = sum(shape(s, geometry.base_pitch, zone) for shape in pair.profile_errors)
     u = geometry.active_start + s
     w = z - 0.5 * pair.face_width
-
-    def vm(uu, ww):
-        return structure_vector(uu, ww, pair, geometry, rotation)[jnp.array([3, 4, 9, 10])]
-
-    # Vm is affine in (u, w): Vm = V_0 + u·V_u + w·V_w, so evaluate it three times only.
-    base = vm(0.0 * xi, 0.0 * xi) @ pair.misalignment
-    du = vm(1.0 + 0.0 * xi, 0.0 * xi) @ pair.misalignment - base
-    dw = vm(0.0 * xi, 1.0 + 0.0 * xi) @ pair.misalignment - base
-    e = e + base + u * du + w * dw
+    e = e + misalignment[0] + u * misalignment[1] + w * misalignment[2]
     weights = half[:, None] * _GAUSS_W[None, :] / jnp.cos(geometry.base_helix_angle)
     prescribed = sum(shape.mean_error(xi, geometry.base_pitch) for shape in pair.profile_errors
                      if hasattr(shape, "mean_error"))

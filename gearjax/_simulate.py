@@ -53,8 +53,8 @@ class Settings:
 
     coupling: str = "full"
     cutoff_hz: float | None = None
-    rtol: float = 1e-7
-    atol: float = 1e-13
+    rtol: float = 1e-6
+    atol: float = 1e-12
     periods: int = 1
     samples_per_mesh: int = 32
     settle_revolutions: int = 2
@@ -165,7 +165,8 @@ def solve(system, settings: Settings, run: Plan):
     out = _outputs(reduced, ts, eta, deta)
     out["time"] = ts - start
     finite = jnp.all(jnp.isfinite(ys))
-    out["status"] = jnp.where(finite, solution.result._value, NON_FINITE)
+    code = solution.result._value
+    out["status"] = jnp.where((code == 0) & ~finite, NON_FINITE, code)
     out["steps"] = solution.stats["num_steps"]
     return out
 
