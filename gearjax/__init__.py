@@ -31,3 +31,24 @@ from ._model import Shaft as Shaft
 from ._model import System as System
 from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402
 from ._validation import ModelError as ModelError  # noqa: E402
+
+
+def __getattr__(name):
+    # Figures import matplotlib, which most uses (and the CLI without --plot) do not need.
+    if name == "campbell_figure":
+        from ._plot import campbell_figure
+
+        return campbell_figure
+    raise AttributeError(f"module 'gearjax' has no attribute {name!r}")
+
+
+from ._io import apply_overrides as apply_overrides  # noqa: E402
+from ._io import case_text as case_text
+from ._io import list_cases as list_cases
+from ._io import load_model as load_model
+from ._io import model_from_toml as model_from_toml
+from ._io import model_to_toml as model_to_toml
+from ._io import override as override
+from ._io import parameter_getter as parameter_getter
+from ._io import valid_parameter_names as valid_parameter_names
+from ._io import without_mesh as without_mesh

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._contact import iso6336_mesh_stiffness, k0_from_iso6336
 from ._geometry import pair_geometry
 from ._mesh import averaged_structure_vector
 from ._shaft import shaft_matrices
@@ -44,6 +45,24 @@ class Matrices(eqx.Module):
         return self.stiffness + self.mesh_stiffness_matrix(kg)
 
 
+def contact_stiffness(pair, geometry):
+    """k0 [N/m²], the mesh stiffness per unit contact length (Eq. 27).
+
+    ``"iso6336"``: cγα of ISO 6336-1:2006 method B (``_contact``; CM = 0.8, CR = 1,
+    CB for hfP = 1.25 mn, no low-load correction) spread over the mean contact
+    length, k0 = cγα·cos βb/εα, so that the mean of k0 L(t) is ISO's cγα·b.
+    """
+    if pair.stiffness_model != "iso6336":
+        return pair.stiffness_per_length
+    eps = geometry.contact_ratio_transverse
+    alpha_n = jnp.arctan(jnp.tan(pair.pressure_angle) * jnp.cos(pair.helix_angle))
+    c_gamma = iso6336_mesh_stiffness(
+        eps_alpha=eps, z1=pair.teeth[0], z2=pair.teeth[1], helix_angle=pair.helix_angle,
+        normal_pressure_angle=alpha_n, x1=pair.addendum_modification[0],
+        x2=pair.addendum_modification[1])
+    return k0_from_iso6336(c_gamma, eps_alpha=eps, base_helix_angle=geometry.base_helix_angle)
+
+
 def mean_mesh_stiffness(pair, geometry):
     """Averaged-model mesh stiffness [N/m]: kg, or k0·L̄ with L̄ = b εα / cos βb (Eq. 27)."""
     if pair.stiffness_model == "constant":
@@ -51,7 +70,7 @@ def mean_mesh_stiffness(pair, geometry):
     mean_length = pair.face_width * geometry.contact_ratio_transverse / jnp.cos(
         geometry.base_helix_angle
     )
-    return pair.stiffness_per_length * mean_length
+    return contact_stiffness(pair, geometry) * mean_length
 
 
 def pair_dofs(system, pair) -> np.ndarray:

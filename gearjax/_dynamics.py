@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._assembly import assemble, pair_state
+from ._assembly import assemble, contact_stiffness, pair_state
 from ._excitation import (
     contact_length_at,
     eccentricity_deviation,
@@ -70,6 +70,7 @@ class Reduced(eqx.Module):
     decay_rate: Float[Array, ""]
     geometries: tuple
     misalignment: Float[Array, "pairs 3"]
+    contact_stiffness: Float[Array, " pairs"]
 
 
 def static_load(system) -> Float[Array, " q"]:
@@ -190,6 +191,8 @@ def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
         spins=jnp.stack([spins[d.shaft] for d in system.disks]) if rows else jnp.zeros(0),
         decay_rate=jnp.min(modal_zeta * omega),
         geometries=tuple(g for g, _, _ in states),
+        contact_stiffness=jnp.stack([contact_stiffness(p, g) for p, (g, _, _) in zip(pairs, states)])
+        if pairs else jnp.zeros(0),
         misalignment=jnp.stack([misalignment_coefficients(p, g, r) for p, (g, r, _) in
                                 zip(pairs, states)]) if pairs else jnp.zeros((0, 3)),
     )
@@ -206,12 +209,13 @@ def mesh_state(reduced: Reduced, t, theta):
     for p, pair in enumerate(system.pairs):
         geometry = reduced.geometries[p]
         xi = mesh_position(t, pair, geometry, reduced.spins[pair.driving])
-        kg = mesh_stiffness_at(xi, pair, geometry, reduced.mean_kg[p])
+        k0 = reduced.contact_stiffness[p]
+        kg = mesh_stiffness_at(xi, pair, geometry, reduced.mean_kg[p], k0)
         integral = profile_misalignment_integral(xi, pair, geometry, reduced.misalignment[p])
         if pair.stiffness_model == "constant":
             local_error = integral / contact_length_at(xi, pair, geometry)
         else:
-            local_error = integral * pair.stiffness_per_length / kg
+            local_error = integral * k0 / kg
         gears = (pair.driving, pair.driven)
         disks = [system.disks[g] for g in gears]
         phases = jnp.stack([reduced.spins[g] * t + theta[g] + d.eccentricity_phase

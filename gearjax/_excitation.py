@@ -38,11 +38,11 @@ def contact_length_at(xi, pair, geometry):
     )
 
 
-def mesh_stiffness_at(xi, pair, geometry, mean_stiffness):
+def mesh_stiffness_at(xi, pair, geometry, mean_stiffness, k0):
     """kg(ξ) [N/m]: k0·L(ξ) (Eq. 27), or the constant kg of a ``constant`` pair."""
     if pair.stiffness_model == "constant":
         return mean_stiffness + 0.0 * xi
-    return pair.stiffness_per_length * contact_length_at(xi, pair, geometry)
+    return k0 * contact_length_at(xi, pair, geometry)
 
 
 def _line_segments(xi, pair, geometry):

@@ -149,7 +149,7 @@ class Bearing(eqx.Module):
         check_nonnegative(f"{where}.damping", self.damping, "N s/m or N m s/rad")
 
 
-STIFFNESS_MODELS = ("constant", "contact_length")
+STIFFNESS_MODELS = ("constant", "contact_length", "iso6336")
 LEVER_RADII = ("base", "pitch")
 HELIX_IN_NORMAL = ("base", "reference")
 ADDENDUM_REFERENCE = ("normal", "transverse")
@@ -168,7 +168,9 @@ class GearPair(eqx.Module):
 
     Stiffness: ``stiffness_model = "constant"`` uses ``mesh_stiffness`` kg [N/m];
     ``"contact_length"`` uses kg(t) = k0·L(t) with ``stiffness_per_length`` k0
-    [N/m^2] (Eq. 27), whose mean k0·L̄ is the stiffness of the averaged model.
+    [N/m^2] (Eq. 27), whose mean k0·L̄ is the stiffness of the averaged model;
+    ``"iso6336"`` the same with k0 estimated from the geometry by ISO 6336-1 method B
+    (``_assembly.contact_stiffness``).
 
     Errors (SPEC §8): ``profile_errors`` one shape per gear (e_f1, e_f2 of Eq. 19:
     ``HarmonicProfile``, ``TipRelief`` or ``ProfileTable``); ``misalignment``

@@ -1,0 +1,332 @@
+"""The ``gearjax`` command line: modal, campbell, geometry, parameters, case.
+
+Every argument is checked before a model is loaded or anything is compiled; a
+bad one, or an invalid model (``ModelError``), prints one message on stderr
+and exits with status 2. ``--json`` prints exactly one JSON object on stdout.
+Room is left for the ``simulate`` and ``sweep`` subcommands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from ._validation import ModelError
+
+MAX_SPEEDS = 10_000
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+class _UsageError(Exception):
+    def __init__(self, prog: str, message: str):
+        super().__init__(message)
+        self.prog = prog
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises instead of exiting, so ``main`` returns 2 itself."""
+
+    def error(self, message):
+        raise _UsageError(self.prog, message)
+
+
+def _number(text: str, valid: str = "") -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number{valid}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number{valid}")
+    return value
+
+
+def _speed(text: str) -> float:
+    value = _number(text, "; valid range: >= 0 rpm")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: >= 0 rpm")
+    return value
+
+
+def _modes(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid range: integer >= 1") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is out of range; valid range: integer >= 1")
+    return value
+
+
+def _speed_range(text: str) -> tuple[float, float, int]:
+    valid = f"valid: START:STOP:COUNT with 0 <= START <= STOP [rpm] and COUNT an integer in [1, {MAX_SPEEDS}]"
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP:COUNT; {valid}")
+    try:
+        start, stop = float(parts[0]), float(parts[1])
+        count = int(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not three numbers; {valid}") from None
+    if not (math.isfinite(start) and math.isfinite(stop)) or start < 0 or stop < start:
+        raise argparse.ArgumentTypeError(f"{text} is out of range (START = {parts[0]}, STOP = "
+                                         f"{parts[1]}); {valid}")
+    if not 1 <= count <= MAX_SPEEDS:
+        raise argparse.ArgumentTypeError(f"{text} is out of range (COUNT = {count}); {valid}")
+    if count > 1 and stop == start:
+        raise argparse.ArgumentTypeError(f"{text}: COUNT = {count} speeds need STOP > START; {valid}")
+    return start, stop, count
+
+
+def _assignment(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not NAME=VALUE (`gearjax parameters MODEL` lists the names)")
+    return name.strip(), _number(value.strip(), f" (in {text!r}; VALUE must be a number)")
+
+
+def _plot_path(text: str) -> Path:
+    path = Path(text)
+    if path.suffix.lower() not in PLOT_SUFFIXES:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} has an unknown image type; valid suffixes: {', '.join(PLOT_SUFFIXES)}")
+    if not path.parent.resolve().is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: the folder {str(path.parent)!r} does not exist")
+    return path
+
+
+def _parser() -> _Parser:
+    parser = _Parser(prog="gearjax", description="Finite-element dynamics of spur/helical geared "
+                     "rotor systems (Yu, Mechefske & Timusk 2017). Units in the output are named.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def model_command(name, help_text):
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("model", metavar="CASE|FILE", help="a built-in case name (gearjax case list) "
+                       "or a .toml model file")
+        p.add_argument("--set", dest="overrides", metavar="NAME=VALUE", type=_assignment,
+                       action="append", default=[],
+                       help="override a parameter, in the unit of its name (repeatable; "
+                            "gearjax parameters MODEL lists the names)")
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        return p
+
+    p = model_command("modal", "natural frequencies and mode labels at one speed")
+    p.add_argument("--rpm", type=_speed, help="input-shaft speed [rpm] (default: the model's)")
+    p.add_argument("--modes", type=_modes, default=20, help="flexible modes to list (default 20)")
+
+    p = model_command("campbell", "Campbell diagram: natural frequencies over input-shaft speed")
+    p.add_argument("--rpm", type=_speed_range, required=True, metavar="START:STOP:COUNT",
+                   help="input-shaft speeds [rpm], COUNT of them evenly spaced")
+    p.add_argument("--modes", type=_modes, default=20, help="flexible modes (default 20)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="write the diagram to FILE")
+    p.add_argument("--no-mesh", action="store_true",
+                   help="also compute the system without mesh coupling (kg = k0 = 0) and show "
+                        "it side by side")
+
+    model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")
+    model_command("parameters", "the parameter names that --set accepts, with their values")
+
+    case = sub.add_parser("case", help="the built-in cases", description="the built-in cases")
+    case_sub = case.add_subparsers(dest="case_command", required=True, parser_class=_Parser)
+    p = case_sub.add_parser("list", help="list the built-in cases")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p = case_sub.add_parser("show", help="print a case's model file (it loads unchanged)")
+    p.add_argument("name", metavar="NAME")
+    return parser
+
+
+def _load(args):
+    from ._io import apply_overrides, load_model
+
+    system = load_model(args.model)
+    return apply_overrides(system, dict(args.overrides)) if args.overrides else system
+
+
+def _emit(obj) -> None:
+    sys.stdout.write(json.dumps(obj, indent=None) + "\n")
+
+
+def _modal(args) -> None:
+    from ._modal import modal
+
+    system = _load(args)
+    result = modal(system, rpm=args.rpm, n_modes=args.modes)
+    if args.json:
+        _emit({"model": args.model, "rpm": result.rpm, "rigid_body_modes": result.rigid_body_modes,
+               "frequencies_hz": [float(f) for f in result.frequencies_hz],
+               "labels": list(result.labels), "whirl": list(result.whirl)})
+    else:
+        print(f"model: {args.model}")
+        print(result.table())
+
+
+def _campbell_table(result, title: str) -> str:
+    freqs = result.frequencies_hz
+    lines = [f"{title}: flexible natural frequencies [Hz] ({result.rigid_body_modes} rigid-body "
+             "modes not listed)",
+             f"{'speed [rpm]':>12}" + "".join(f"{f'mode {m + 1}':>11}" for m in range(freqs.shape[1]))]
+    for rpm, row in zip(result.rpm, freqs):
+        lines.append(f"{rpm:>12.1f}" + "".join(f"{f:>11.2f}" for f in row))
+    if result.mesh_frequency_per_rpm is not None:
+        lines.append(f"mesh frequency = {result.mesh_frequency_per_rpm:.6g} Hz per rpm of the input shaft")
+    return "\n".join(lines)
+
+
+def _campbell(args) -> None:
+    import numpy as np
+
+    from ._io import without_mesh
+    from ._modal import campbell
+
+    system = _load(args)
+    start, stop, count = args.rpm
+    rpm = np.linspace(start, stop, count)
+    result = campbell(system, rpm, n_modes=args.modes)
+    uncoupled = campbell(without_mesh(system), rpm, n_modes=args.modes) if args.no_mesh else None
+    if args.plot is not None:
+        from ._plot import campbell_figure
+
+        campbell_figure(result, uncoupled, title=args.model).savefig(args.plot, dpi=150)
+    if args.json:
+        out = {"model": args.model, "rpm": [float(r) for r in rpm],
+               "frequencies_hz": np.asarray(result.frequencies_hz, float).tolist(),
+               "rigid_body_modes": result.rigid_body_modes,
+               "mesh_frequency_per_rpm": result.mesh_frequency_per_rpm}
+        if uncoupled is not None:
+            out["frequencies_hz_no_mesh"] = np.asarray(uncoupled.frequencies_hz, float).tolist()
+            out["rigid_body_modes_no_mesh"] = uncoupled.rigid_body_modes
+        if args.plot is not None:
+            out["plot"] = str(args.plot)
+        _emit(out)
+        return
+    print(f"model: {args.model}")
+    print(_campbell_table(result, "with mesh"))
+    if uncoupled is not None:
+        print()
+        print(_campbell_table(uncoupled, "without mesh (kg = k0 = 0)"))
+    if args.plot is not None:
+        print(f"wrote {args.plot}")
+
+
+def geometry_summary(system) -> dict:
+    """Geometry of the first pair (SI lengths, degrees) and its mean mesh stiffness."""
+    import numpy as np
+
+    from ._assembly import mean_mesh_stiffness, pair_state
+
+    if not system.pairs:
+        raise ModelError("the model has no gear pair")
+    pair = system.pairs[0]
+    g, rotation, _ = pair_state(system, pair)
+
+    def floats(x):
+        return [float(v) for v in np.atleast_1d(np.asarray(x))]
+
+    speed = abs(float(system.shaft_speeds()[system.disks[pair.driving].shaft]))
+    return {
+        "pair": pair.name,
+        "teeth": [int(round(z)) for z in floats(pair.teeth)],
+        "contact_ratio_transverse": float(g.contact_ratio_transverse),
+        "contact_ratio_overlap": float(g.contact_ratio_overlap),
+        "contact_ratio_total": float(g.contact_ratio_total),
+        "pitch_radii_m": floats(g.pitch_radii),
+        "base_radii_m": floats(g.base_radii),
+        "tip_radii_m": floats(g.tip_radii),
+        "centre_distance_m": float(g.centre_distance),
+        "normal_module_m": float(g.normal_module),
+        "base_pitch_m": float(g.base_pitch),
+        "line_of_action_m": float(g.line_of_action),
+        "active_path_m": [float(g.active_start), float(g.active_end)],
+        "base_helix_angle_deg": math.degrees(float(g.base_helix_angle)),
+        "plane_of_action_angle_deg": math.degrees(float(g.plane_of_action_angle)),
+        "rotation": "+z" if rotation == 1 else "-z",
+        "mean_mesh_stiffness_n_per_m": float(mean_mesh_stiffness(pair, g)),
+        "mesh_frequency_hz": float(pair.teeth[0]) * speed / (2 * math.pi),
+    }
+
+
+_GEOMETRY_ROWS = (
+    ("teeth", "Z1, Z2", ""), ("contact_ratio_transverse", "transverse contact ratio εα", ""),
+    ("contact_ratio_overlap", "overlap ratio εβ", ""), ("contact_ratio_total", "total contact ratio ε", ""),
+    ("pitch_radii_m", "pitch radii r1, r2", "m"), ("base_radii_m", "base radii Rb1, Rb2", "m"),
+    ("tip_radii_m", "tip radii ra1, ra2", "m"), ("centre_distance_m", "centre distance a", "m"),
+    ("normal_module_m", "normal module mn", "m"), ("base_pitch_m", "transverse base pitch pbt", "m"),
+    ("line_of_action_m", "line of action ug (tangent to tangent)", "m"),
+    ("active_path_m", "active path of contact (start, end) on U", "m"),
+    ("base_helix_angle_deg", "base helix angle βb", "deg"),
+    ("plane_of_action_angle_deg", "plane-of-action angle ψ", "deg"),
+    ("rotation", "driving gear spins about", ""),
+    ("mean_mesh_stiffness_n_per_m", "mean mesh stiffness", "N/m"),
+    ("mesh_frequency_hz", "mesh frequency at the model's speed", "Hz"),
+)
+
+
+def _geometry(args) -> None:
+    info = geometry_summary(_load(args))
+    if args.json:
+        _emit({"model": args.model, **info})
+        return
+    print(f"model: {args.model}, pair '{info['pair']}'")
+    for key, label, unit in _GEOMETRY_ROWS:
+        value = info[key]
+        shown = ", ".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in value) if isinstance(
+            value, list) else (f"{value:.6g}" if isinstance(value, float) else str(value))
+        print(f"{label:<42} {shown:>26} {unit}")
+
+
+def _parameters(args) -> None:
+    from ._io import parameter, valid_parameter_names
+
+    system = _load(args)
+    values = {name: parameter(system, name).get(system) for name in valid_parameter_names(system)}
+    if args.json:
+        _emit({"model": args.model, "parameters": values})
+        return
+    print(f"model: {args.model}: parameters for --set NAME=VALUE (unit in the name)")
+    width = max(map(len, values))
+    for name, value in values.items():
+        print(f"{name:<{width}}  {value:.6g}")
+
+
+def _case(args) -> None:
+    from ._io import case_description, case_text, list_cases
+
+    if args.case_command == "list":
+        cases = {name: case_description(name) for name in list_cases()}
+        if args.json:
+            _emit({"cases": cases})
+        else:
+            width = max(map(len, cases))
+            for name, text in cases.items():
+                print(f"{name:<{width}}  {text}")
+    else:
+        sys.stdout.write(case_text(args.name))
+
+
+_COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
+             "parameters": _parameters, "case": _case}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI on ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as err:
+        sys.stderr.write(f"{err.prog}: error: {err}\n(run `{err.prog} --help` for the usage)\n")
+        return 2
+    try:
+        _COMMANDS[args.command](args)
+    except ModelError as err:
+        sys.stderr.write(f"gearjax: error: {err}\n")
+        return 2
+    except BrokenPipeError:  # `gearjax … | head`: the reader left; stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    return 0

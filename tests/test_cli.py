@@ -1,0 +1,145 @@
+"""Tests for the gearjax command line (gearjax._cli), in-process and via ``python -m gearjax``."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gearjax._cli import main
+from gearjax._io import case_text, list_cases
+
+KAHRAMAN_FIRST_HZ = 559.57  # Table 2 of Yu et al. (2017), "Present"
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_json(capsys, *argv):
+    code, out, err = run(capsys, *argv, "--json")
+    assert code == 0, err
+    assert out.count("\n") == 1  # exactly one JSON object, nothing else on stdout
+    return json.loads(out)
+
+
+def test_case_list_and_show(capsys):
+    code, out, _ = run(capsys, "case", "list")
+    assert code == 0 and all(name in out for name in list_cases())
+    assert set(run_json(capsys, "case", "list")["cases"]) == set(list_cases())
+    code, out, _ = run(capsys, "case", "show", "yu2017")
+    assert code == 0 and out == case_text("yu2017")
+
+
+def test_modal_kahraman_json(capsys):
+    data = run_json(capsys, "modal", "kahraman1992")
+    assert set(data) >= {"frequencies_hz", "labels", "whirl", "rigid_body_modes", "rpm"}
+    freqs = np.array(data["frequencies_hz"])
+    assert len(freqs) >= 13 and len(data["labels"]) == len(freqs) == len(data["whirl"])
+    assert np.all(np.diff(freqs) >= 0) and freqs[0] > 0
+    assert freqs[0] == pytest.approx(KAHRAMAN_FIRST_HZ, rel=0.05)
+    assert data["rigid_body_modes"] == 3  # two free axial, one free torsional (kzz = kθz = 0)
+    assert data["rpm"] == 0.0
+    assert data["labels"][0] == "coupled lateral-torsional"
+
+
+def test_modal_table_and_overrides(capsys):
+    code, out, _ = run(capsys, "modal", "kahraman1992", "--modes", "5")
+    assert code == 0 and "frequency [Hz]" in out and "coupled lateral-torsional" in out
+    assert len([line for line in out.splitlines() if line.strip()[:1].isdigit()]) == 5
+    # Mode 5, the 2nd coupled mode (2516 Hz), is the one the mesh stiffness moves.
+    stiff = run_json(capsys, "modal", "kahraman1992", "--modes", "5",
+                     "--set", "pair.mesh_stiffness_n_per_m=2e8")
+    soft = run_json(capsys, "modal", "kahraman1992", "--modes", "5")
+    assert stiff["frequencies_hz"][4] > soft["frequencies_hz"][4] * 1.1
+
+
+def test_campbell_json_and_plot(capsys, tmp_path):
+    plot = tmp_path / "campbell.png"
+    data = run_json(capsys, "campbell", "kahraman1992", "--rpm", "0:20000:5", "--modes", "13",
+                    "--no-mesh", "--plot", str(plot))
+    assert data["rpm"] == [0.0, 5000.0, 10000.0, 15000.0, 20000.0]
+    freqs = np.array(data["frequencies_hz"])
+    assert freqs.shape == (5, 13)
+    assert np.array(data["frequencies_hz_no_mesh"]).shape == (5, 13)
+    assert data["mesh_frequency_per_rpm"] == pytest.approx(28 / 60)
+    assert freqs[0, 0] == pytest.approx(KAHRAMAN_FIRST_HZ, rel=0.05)
+    assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_campbell_table(capsys):
+    code, out, _ = run(capsys, "campbell", "kahraman1992", "--rpm", "0:1000:2", "--modes", "4")
+    assert code == 0 and "speed [rpm]" in out and "mesh frequency" in out
+
+
+@pytest.mark.parametrize("case, eps", [("kubo-icr1.4", 1.4), ("kubo-icr1.6", 1.6)])
+def test_geometry_json(capsys, case, eps):
+    data = run_json(capsys, "geometry", case)
+    assert data["contact_ratio_transverse"] == pytest.approx(eps, abs=0.05)
+    assert data["contact_ratio_overlap"] == pytest.approx(1.004, abs=1e-3)
+    assert data["base_radii_m"] == pytest.approx([0.075 * np.cos(np.radians(20))] * 2, rel=1e-12)
+    assert data["base_helix_angle_deg"] == pytest.approx(
+        np.degrees(np.arctan(np.tan(np.radians(25.323)) * np.cos(np.radians(20)))), rel=1e-12)
+    assert data["line_of_action_m"] == pytest.approx(2 * 0.075 * np.sin(np.radians(20)), rel=1e-12)
+    expected_kg = 1.2e10 * 0.020 * data["contact_ratio_transverse"] / np.cos(
+        np.radians(data["base_helix_angle_deg"]))
+    assert data["mean_mesh_stiffness_n_per_m"] == pytest.approx(expected_kg, rel=1e-12)
+
+
+def test_geometry_table_and_parameters(capsys):
+    code, out, _ = run(capsys, "geometry", "kahraman1992")
+    assert code == 0 and "transverse contact ratio" in out and "N/m" in out
+    params = run_json(capsys, "parameters", "yu2017")["parameters"]
+    assert params["pair.helix_angle_deg"] == pytest.approx(25.0)
+    assert params["gear.driving.eccentricity_um"] == pytest.approx(50.0)
+    assert params["pair.profile_error_um"] == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["campbell", "kahraman1992", "--rpm", "10:5:0"], ["--rpm", "10:5:0", "0 <= START <= STOP"]),
+    (["campbell", "kahraman1992", "--rpm", "0:5:0"], ["--rpm", "COUNT = 0", "[1, 10000]"]),
+    (["campbell", "kahraman1992", "--rpm", "0:5"], ["--rpm", "'0:5'", "START:STOP:COUNT"]),
+    (["modal", "kahraman1992", "--rpm", "-5"], ["--rpm", "-5", ">= 0 rpm"]),
+    (["modal", "kahraman1992", "--rpm", "fast"], ["--rpm", "'fast'", "not a number"]),
+    (["modal", "kahraman1992", "--modes", "0"], ["--modes", "0", "integer >= 1"]),
+    (["modal", "kahraman1992", "--modes", "2.5"], ["--modes", "'2.5'", "integer >= 1"]),
+    (["modal", "kahraman1992", "--set", "pair.helix_angle_deg"], ["--set", "NAME=VALUE"]),
+    (["campbell", "kahraman1992", "--rpm", "0:1:2", "--plot", "out.jpg2"], ["--plot", "out.jpg2", ".png"]),
+    (["simulate", "kahraman1992"], ["invalid choice", "simulate"]),
+])
+def test_bad_arguments_exit_2(capsys, argv, needles):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    for needle in needles:
+        assert needle in err, (needle, err)
+
+
+def test_model_errors_exit_2_without_traceback(capsys, tmp_path):
+    code, out, err = run(capsys, "modal", "kahraman1993")
+    assert code == 2 and out == "" and "built-in cases: kahraman1992" in err
+    bad = tmp_path / "bad.toml"
+    bad.write_text(case_text("kahraman1992").replace("elements = 8", "elements = 0", 1))
+    code, _, err = run(capsys, "geometry", str(bad))
+    assert code == 2 and "shaft[0].segment[0].elements: 0 is out of range; valid range: integer >= 1" in err
+    code, _, err = run(capsys, "modal", "kahraman1992", "--set", "gear.driving.eccentricity_um=-1")
+    assert code == 2 and "gear.driving.eccentricity_um = -1.0" in err and "valid range: >= 0" in err
+    code, _, err = run(capsys, "modal", "kahraman1992", "--set", "pair.helix=1")
+    assert code == 2 and "did you mean 'pair.helix_angle_deg'" in err
+    code, _, err = run(capsys, "case", "show", "nope")
+    assert code == 2 and "unknown case 'nope'" in err
+    assert "Traceback" not in err
+
+
+def test_python_dash_m_gearjax(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "gearjax", "geometry", "kubo-icr1.4", "--json"],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["contact_ratio_transverse"] == pytest.approx(1.416, abs=1e-3)
+    done = subprocess.run([sys.executable, "-m", "gearjax", "modal", "kahraman1992", "--modes", "0"],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 2 and done.stdout == ""
+    assert "argument --modes: 0 is out of range; valid range: integer >= 1" in done.stderr
+    assert "Traceback" not in done.stderr
