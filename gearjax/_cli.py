@@ -1,9 +1,9 @@
-"""The ``gearjax`` command line: modal, campbell, geometry, parameters, case.
+"""The ``gearjax`` command line: modal, campbell, simulate, sweep, geometry, parameters, case.
 
 Every argument is checked before a model is loaded or anything is compiled; a
 bad one, or an invalid model (``ModelError``), prints one message on stderr
 and exits with status 2. ``--json`` prints exactly one JSON object on stdout.
-Room is left for the ``simulate`` and ``sweep`` subcommands.
+A failed time integration prints its message and exits with status 3.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-from ._validation import ModelError
+from ._validation import IntegrationError, ModelError
 
 MAX_SPEEDS = 10_000
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
@@ -98,6 +98,38 @@ def _plot_path(text: str) -> Path:
     return path
 
 
+def _positive_speed(text: str) -> float:
+    value = _number(text, "; valid range: > 0 rpm")
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: > 0 rpm")
+    return value
+
+
+def _positive_range(text: str) -> tuple[float, float, int]:
+    start, stop, count = _speed_range(text)
+    if start <= 0:
+        raise argparse.ArgumentTypeError(f"{text}: START = {start:g} rpm is out of range; the time "
+                                         "integration needs speeds > 0 rpm")
+    return start, stop, count
+
+
+def _output_path(text: str) -> Path:
+    path = Path(text)
+    if not path.parent.resolve().is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: the folder {str(path.parent)!r} does not exist")
+    return path
+
+
+def _dynamics_options(p, couplings) -> None:
+    p.add_argument("--torque", type=_number, metavar="NM",
+                   help="input torque T1 [N m] (default: the model's)")
+    p.add_argument("--coupling", choices=couplings, default="full",
+                   help="eccentricity forces: full (Eq. 28, default) or simplified (Eq. 30)"
+                        + ("; both runs the two and reports gamma (Eq. 31)" if "both" in couplings else ""))
+    p.add_argument("--periods", type=_modes, default=1,
+                   help="hunting periods analysed after the transient (default 1)")
+
+
 def _parser() -> _Parser:
     parser = _Parser(prog="gearjax", description="Finite-element dynamics of spur/helical geared "
                      "rotor systems (Yu, Mechefske & Timusk 2017). Units in the output are named.")
@@ -126,6 +158,22 @@ def _parser() -> _Parser:
     p.add_argument("--no-mesh", action="store_true",
                    help="also compute the system without mesh coupling (kg = k0 = 0) and show "
                         "it side by side")
+
+    p = model_command("simulate", "one steady-state time history (DTE, mesh force, gear centres)")
+    p.add_argument("--rpm", type=_positive_speed, help="input-shaft speed [rpm] (default: the model's)")
+    _dynamics_options(p, ("full", "simplified"))
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write the time histories as CSV (units in the header)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot the histories")
+
+    p = model_command("sweep", "steady-state RMS and peak-to-peak over a range of speeds")
+    p.add_argument("--rpm", type=_positive_range, required=True, metavar="START:STOP:COUNT",
+                   help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced")
+    _dynamics_options(p, ("full", "simplified", "both"))
+    p.add_argument("--chunk", type=_modes, default=16, help="speeds per compiled batch (default 16)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write the per-speed statistics as CSV (units in the header)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot the sweep")
 
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")
     model_command("parameters", "the parameter names that --set accepts, with their values")
@@ -307,7 +355,99 @@ def _case(args) -> None:
         sys.stdout.write(case_text(args.name))
 
 
+def _dynamic_system(args):
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    system = _load(args)
+    if args.torque is not None:
+        system = eqx.tree_at(lambda s: s.torque, system, jnp.asarray(args.torque, dtype=float))
+    return system
+
+
+def _simulate(args) -> None:
+    import numpy as np
+
+    from ._simulate import simulate
+
+    system = _dynamic_system(args)
+    response = simulate(system, rpm=args.rpm, coupling=args.coupling, periods=args.periods)
+    summary = response.summary()
+    if args.output is not None:
+        columns = {"time_s": response.time, "dte_m": response.dte,
+                   "dte_transverse_m": response.dte_transverse, "mesh_force_n": response.mesh_force,
+                   "mesh_stiffness_n_per_m": response.mesh_stiffness,
+                   "loa_driving_m": response.loa[:, 0], "loa_driven_m": response.loa[:, 1],
+                   "oloa_driving_m": response.oloa[:, 0], "oloa_driven_m": response.oloa[:, 1]}
+        np.savetxt(args.output, np.column_stack(list(columns.values())), delimiter=",",
+                   header=",".join(columns), comments="", fmt="%.10e")
+    if args.plot is not None:
+        from ._plot import response_figure
+
+        response_figure(response, title=args.model).savefig(args.plot, dpi=150)
+    if args.json:
+        _emit({"model": args.model, "coupling": args.coupling, **summary})
+        return
+    print(f"model: {args.model}, {summary['rpm']:g} rpm, {args.coupling} coupling, "
+          f"{response.modes} retained modes, {response.steps} steps")
+    print(f"  DTE (normal, about mean)  RMS {summary['dte_rms_m'] * 1e6:.4f} µm, "
+          f"peak-to-peak {summary['dte_pp_m'] * 1e6:.4f} µm")
+    print(f"  mesh force                mean {summary['mesh_force_mean_n']:.2f} N, "
+          f"RMS {summary['mesh_force_rms_n']:.3f} N")
+    for g, name in enumerate(("driving", "driven")):
+        print(f"  {name:<7} gear centre RMS  LOA {summary['loa_rms_m'][g] * 1e6:.5f} µm, "
+              f"OLOA {summary['oloa_rms_m'][g] * 1e6:.5f} µm")
+    for path in (args.output, args.plot):
+        if path is not None:
+            print(f"wrote {path}")
+
+
+def _sweep(args) -> None:
+    import numpy as np
+
+    from ._sweep import sweep
+
+    system = _dynamic_system(args)
+    start, stop, count = args.rpm
+    rpm = np.linspace(start, stop, count)
+    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, periods=args.periods)
+    out = result.to_json()
+    if args.output is not None:
+        columns = {"rpm": rpm}
+        for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n"):
+            columns[key] = out[key]
+        for key in ("loa_rms_m", "oloa_rms_m") + (("gamma_loa", "gamma_oloa") if result.gamma_loa
+                                                  is not None else ()):
+            values = np.asarray(out[key])
+            stem, unit = (key[:-2], "_m") if key.endswith("_m") else (key, "")
+            columns[f"{stem}_driving{unit}"], columns[f"{stem}_driven{unit}"] = values[:, 0], values[:, 1]
+        np.savetxt(args.output, np.column_stack([np.asarray(v, float) for v in columns.values()]),
+                   delimiter=",", header=",".join(columns), comments="", fmt="%.10e")
+    if args.plot is not None:
+        from ._plot import sweep_figure
+
+        sweep_figure(result, title=args.model).savefig(args.plot, dpi=150)
+    if args.json:
+        _emit({"model": args.model, "coupling": args.coupling, **out})
+        return
+    print(f"model: {args.model}, {args.coupling} coupling, {result.meta['modes']} retained modes")
+    head = f"{'speed [rpm]':>11} {'DTE RMS [µm]':>13} {'DTE p-p [µm]':>13} {'OLOA1 RMS [µm]':>15}"
+    if result.gamma_loa is not None:
+        head += f" {'Γ LOA 1':>10} {'Γ OLOA 1':>10}"
+    print(head)
+    for i, r in enumerate(rpm):
+        line = (f"{r:>11.1f} {out['dte_rms_m'][i] * 1e6:>13.4f} {out['dte_pp_m'][i] * 1e6:>13.4f} "
+                f"{out['oloa_rms_m'][i][0] * 1e6:>15.6f}")
+        if result.gamma_loa is not None:
+            line += f" {result.gamma_loa[i, 0]:>10.2e} {result.gamma_oloa[i, 0]:>10.2e}"
+        print(line)
+    for path in (args.output, args.plot):
+        if path is not None:
+            print(f"wrote {path}")
+
+
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
+             "simulate": _simulate, "sweep": _sweep,
              "parameters": _parameters, "case": _case}
 
 
@@ -324,6 +464,9 @@ def main(argv: list[str] | None = None) -> int:
     except ModelError as err:
         sys.stderr.write(f"gearjax: error: {err}\n")
         return 2
+    except IntegrationError as err:
+        sys.stderr.write(f"gearjax: error: {err}\n")
+        return 3
     except BrokenPipeError:  # `gearjax … | head`: the reader left; stop quietly
         import os
 

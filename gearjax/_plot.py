@@ -50,3 +50,58 @@ def campbell_figure(result, uncoupled=None, title: str | None = None) -> Figure:
     if title:
         fig.suptitle(title)
     return fig
+
+
+def response_figure(response, title: str | None = None) -> Figure:
+    """One steady-state run: DTE, mesh force, gear-centre LOA/OLOA motion, DTE spectrum."""
+    fig = Figure(figsize=(11.0, 7.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    (a, b), (c, d) = fig.subplots(2, 2)
+    t = 1e3 * np.asarray(response.time)
+    a.plot(t, 1e6 * np.asarray(response.dte), lw=0.8)
+    a.set(xlabel="time [ms]", ylabel="DTE $V_0^T u$ [µm]", title="dynamic transmission error")
+    b.plot(t, np.asarray(response.mesh_force), lw=0.8, color="tab:red")
+    b.set(xlabel="time [ms]", ylabel="mesh force [N]", title="dynamic mesh force")
+    for g, name in enumerate(("driving", "driven")):
+        c.plot(t, 1e6 * (response.loa[:, g] - response.loa[:, g].mean()), lw=0.8, label=f"{name} LOA")
+        c.plot(t, 1e6 * (response.oloa[:, g] - response.oloa[:, g].mean()), lw=0.8, label=f"{name} OLOA")
+    c.set(xlabel="time [ms]", ylabel="gear centre about mean [µm]", title="gear-centre motion")
+    c.legend(fontsize="small")
+    f, amp = response.spectrum("dte")
+    d.semilogy(f[1:], 1e6 * amp[1:], lw=0.8)
+    d.set(xlabel="frequency [Hz]", ylabel="DTE amplitude [µm]", title="DTE spectrum")
+    for ax in (a, b, c, d):
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(f"{title} at {response.rpm:g} rpm")
+    return fig
+
+
+def sweep_figure(result, title: str | None = None) -> Figure:
+    """DTE RMS over speed, gear-centre RMS, and Γ (Eq. 31) when both couplings ran."""
+    panels = 3 if result.gamma_loa is not None else 2
+    fig = Figure(figsize=(5.5 * panels, 4.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, panels)
+    rpm = result.rpm
+    axes[0].plot(rpm, 1e6 * result.stats["dte_rms_m"], marker=".", label="RMS")
+    axes[0].plot(rpm, 1e6 * result.stats["dte_pp_m"], marker=".", label="peak-to-peak")
+    axes[0].set(xlabel="input speed [rpm]", ylabel="DTE [µm]", title="dynamic transmission error")
+    axes[0].legend(fontsize="small")
+    for g, name in enumerate(("driving", "driven")):
+        axes[1].plot(rpm, 1e6 * result.stats["loa_rms_m"][:, g], label=f"{name} LOA")
+        axes[1].plot(rpm, 1e6 * result.stats["oloa_rms_m"][:, g], label=f"{name} OLOA")
+    axes[1].set(xlabel="input speed [rpm]", ylabel="RMS about mean [µm]", yscale="log",
+                title="gear-centre motion")
+    axes[1].legend(fontsize="small")
+    if result.gamma_loa is not None:
+        axes[2].plot(rpm, result.gamma_loa[:, 0], label="Γ LOA, driving gear")
+        axes[2].plot(rpm, result.gamma_oloa[:, 0], label="Γ OLOA, driving gear")
+        axes[2].set(xlabel="input speed [rpm]", ylabel="Γ = (R′ − R)/R′",
+                    title="effect of the coupling terms (Eq. 31)")
+        axes[2].legend(fontsize="small")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return fig

@@ -32,11 +32,7 @@ import numpy as np
 from ._assembly import pair_state
 from ._dynamics import COUPLINGS, acceleration, hunting_revolutions, mesh_state, mode_count, reduce
 from ._mesh import local_frame
-from ._validation import ModelError, check_positive
-
-
-class IntegrationError(RuntimeError):
-    """The time integration failed (step size collapse, max steps, non-finite state)."""
+from ._validation import IntegrationError, ModelError, check_positive
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,10 @@ class ModelError(ValueError):
     """An invalid model field, case name, model file or command-line argument."""
 
 
+class IntegrationError(RuntimeError):
+    """The time integration failed (step size collapse, max steps, non-finite state)."""
+
+
 def _is_concrete(value) -> bool:
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
 
