@@ -257,7 +257,18 @@ def acceleration(reduced: Reduced, t, eta, deta, coupling: str):
     w = (mx[:, None] * rows[:, 0] + my[:, None] * rows[:, 1]).T  # (n, disks)
     c = rows[:, 2]  # (disks, n)
     small = jnp.eye(len(system.disks)) + c @ w
-    return rhs - w @ jnp.linalg.solve(small, c @ rhs)
+    return rhs - w @ _solve_small(small, c @ rhs)
+
+
+def _solve_small(a, b):
+    """a⁻¹ b for the disks' d×d Woodbury system; closed form for d ≤ 2 (the usual pair),
+    which is several times cheaper on a CPU than a LAPACK call per evaluation."""
+    if a.shape == (1, 1):
+        return b / a[0, 0]
+    if a.shape == (2, 2):
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        return jnp.stack([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
+    return jnp.linalg.solve(a, b)
 
 
 def hunting_revolutions(system) -> int:

@@ -17,7 +17,18 @@ from ._contact import contact_length
 from ._mesh import normal_angle, structure_vector
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
-_MAX_LINES = 8
+_MAX_LINES = 5
+"""Contact lines summed: enough for εα + εβ ≤ 4 (checked by ``check_line_count``)."""
+
+
+def check_line_count(geometry, where: str):
+    """Raise ``ModelError`` when εα + εβ exceeds what the static line count covers."""
+    from ._validation import ModelError
+
+    total = float(geometry.contact_ratio_transverse + geometry.contact_ratio_overlap)
+    if total > _MAX_LINES - 1:
+        raise ModelError(f"{where}: total contact ratio εα + εβ = {total:.3f}; the dynamics "
+                         f"support up to {_MAX_LINES - 1}")
 
 
 def mesh_position(t, pair, geometry, driving_speed):

@@ -16,7 +16,7 @@ Transient rule: integration starts at rest in the static deflection under F0 and
 the mean mesh stiffness; the first max(``settle_revolutions`` revolutions,
 ``settle_time_constants``/σmin) — σmin = min ζk ωk of the retained modes — are
 discarded, rounded up to whole revolutions, so that a free transient has decayed
-by e^-8 (3e-4) before the analysed window starts.
+by e^-6 (0.25 %) before the analysed window starts.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 
 from ._assembly import pair_state
 from ._dynamics import COUPLINGS, acceleration, hunting_revolutions, mesh_state, mode_count, reduce
+from ._excitation import check_line_count
 from ._mesh import local_frame
 from ._validation import IntegrationError, ModelError, check_positive
 
@@ -49,12 +50,12 @@ class Settings:
 
     coupling: str = "full"
     cutoff_hz: float | None = None
-    rtol: float = 1e-6
-    atol: float = 1e-12
+    rtol: float = 1e-5
+    atol: float = 1e-11
     periods: int = 1
     samples_per_mesh: int = 32
-    settle_revolutions: int = 2
-    settle_time_constants: float = 8.0
+    settle_revolutions: int = 1
+    settle_time_constants: float = 6.0
     solver: str = "tsit5"
     max_steps: int | None = None
 
@@ -178,6 +179,8 @@ def plan(system, settings: Settings, speeds=None) -> Plan:
     z1 = int(round(float(system.pairs[0].teeth[0])))
     top_mesh_hz = z1 * ratio * speeds.max() / (2 * np.pi)
     cutoff = settings.cutoff_hz or max(2.0 * top_mesh_hz, 2000.0)
+    for pair in system.pairs:
+        check_line_count(pair_state(system, pair)[0], f"pair '{pair.name}'")
     n_rigid, n_keep = mode_count(system, cutoff)
     revolutions = hunting_revolutions(system) * settings.periods
     max_steps = settings.max_steps
