@@ -43,6 +43,45 @@ def _batched(system, speeds, settings, run):
 _batched_jit = jax.jit(_batched, static_argnums=(2, 3))
 
 
+def stack(systems):
+    """One batched ``System`` from designs that share their structure (static fields)."""
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *systems)
+
+
+def _designs(batch, settings, run):
+    return jax.vmap(lambda system: statistics(solve(system, settings, run)))(batch)
+
+
+_designs_jit = jax.jit(_designs, static_argnums=(1, 2))
+
+
+def run_designs(systems, *, coupling: str = "full", **options) -> dict:
+    """Steady-state statistics of several designs (each at its own speed), in one vmapped call.
+
+    ``systems`` is a list of ``System`` sharing their structure; returns the
+    ``statistics`` arrays with a leading design axis. Raises on a failed solve.
+    """
+    settings = Settings(coupling=coupling, **options)
+    runs = [plan(s, settings) for s in systems]
+    run = max(runs, key=lambda r: r.max_steps)
+    if len({(r.n_rigid, r.n_keep, r.samples) for r in runs}) > 1:
+        run = plan_common(systems, settings)
+    stats = jax.device_get(_designs_jit(stack(systems), settings, run))
+    check_status(stats["status"], stats["steps"], f"{coupling} coupling designs")
+    return stats
+
+
+def plan_common(systems, settings):
+    """A plan covering all designs: the most retained modes, steps and samples."""
+    runs = [plan(s, settings) for s in systems]
+    if len({(r.n_rigid, r.revolutions, r.samples) for r in runs}) > 1:
+        raise ModelError("the designs differ in rigid-body modes, teeth or hunting period; "
+                         "batch them in groups that share these")
+    keep = min(r.n_keep for r in runs)
+    return type(runs[0])(runs[0].n_rigid, keep, max(r.max_steps for r in runs), runs[0].revolutions,
+                         runs[0].samples)
+
+
 @dataclass(frozen=True)
 class SweepResult:
     """Per-speed statistics [SI]; ``gamma_*`` (Eq. 31) only for ``coupling="both"``.
