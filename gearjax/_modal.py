@@ -33,11 +33,36 @@ RIGID_TOLERANCE = 1e-10
 """A mode is rigid when λ = ω² < RIGID_TOLERANCE·λ_max (ω below 1e-5·ω_max)."""
 
 
+@jax.custom_jvp
+def symmetric_eigh(a):
+    """``jnp.linalg.eigh`` of a real symmetric matrix, with a derivative that stays finite
+    at exactly repeated eigenvalues.
+
+    Two identical shafts' local modes (or a shaft's x-z and y-z planes) can give
+    bit-identical eigenvalues; the eigenvector derivative's 1/(λj − λi) is then inf and
+    its zero cotangents become NaN. Within a repeated eigenvalue the eigenvectors are
+    any rotation of each other, and the natural frequencies do not depend on which, so
+    those coefficients are set to zero.
+    """
+    return jnp.linalg.eigh(a)
+
+
+@symmetric_eigh.defjvp
+def _symmetric_eigh_jvp(primals, tangents):
+    (a,), (da,) = primals, tangents
+    w, v = jnp.linalg.eigh(a)
+    projected = v.T @ da @ v
+    gap = w[None, :] - w[:, None]
+    repeated = jnp.abs(gap) <= 1e-13 * jnp.max(jnp.abs(w))  # includes the diagonal
+    inverse_gap = jnp.where(repeated, 0.0, 1.0 / jnp.where(repeated, 1.0, gap))
+    return (w, v), (jnp.diagonal(projected), v @ (inverse_gap * projected))
+
+
 def mass_normalised_modes(mass, stiffness):
     """λ (ascending) and Φ with Φᵀ M Φ = I, Φᵀ K Φ = diag(λ), of K φ = λ M φ."""
     chol = jnp.linalg.cholesky(mass)
     a = solve_triangular(chol, solve_triangular(chol, stiffness, lower=True).T, lower=True)
-    lam, psi = jnp.linalg.eigh(0.5 * (a + a.T))
+    lam, psi = symmetric_eigh(0.5 * (a + a.T))
     return lam, solve_triangular(chol.T, psi, lower=False)
 
 
@@ -49,7 +74,10 @@ def gyroscopic_modes(lam, phi, gyroscopic):
     eigenvalue iω the modal amplitude is η̂ = z₂/(iω) and the shape u = Φ η̂.
     """
     q = lam.shape[0]
-    root = jnp.sqrt(jnp.clip(lam, 0.0))
+    # The double where keeps grad finite: sqrt'(0) = inf at the rigid-body modes
+    # (λ ≈ 0, clipped) would turn their zero cotangents into NaN.
+    positive = lam > 0
+    root = jnp.where(positive, jnp.sqrt(jnp.where(positive, lam, 1.0)), 0.0)
     g = phi.T @ gyroscopic @ phi
     state = jnp.block([[jnp.zeros((q, q)), jnp.diag(root)], [-jnp.diag(root), -g]])
     mu, z = jnp.linalg.eigh(-1j * state)
@@ -113,17 +141,16 @@ def _frames(system):
     return np.eye(3), ("X", "Y")
 
 
-def _local(system, vectors):
+def _local(frame, vectors):
     """Global DOF vectors (q, n) → (nodes, 6, n) in the U-V-W frame."""
-    frame, _ = _frames(system)
     nodes = vectors.reshape(-1, 2, 3, vectors.shape[-1])
     return np.einsum("ab,nkbm->nkam", frame, nodes).reshape(-1, 6, vectors.shape[-1])
 
 
-def _energy_shares(system, mass, shapes):
+def _energy_shares(system, frame, mass, shapes):
     """Kinetic-energy share of each (shaft, category) for every mode."""
-    ul = _local(system, shapes)
-    fl = _local(system, np.asarray(mass) @ shapes)
+    ul = _local(frame, shapes)
+    fl = _local(frame, np.asarray(mass) @ shapes)
     p = np.real(np.conj(ul) * fl)  # (nodes, 6, n)
     offsets = system.node_offsets() + (sum(s.n_nodes for s in system.shafts),)
     # Local DOF (u, v, w, θu, θv, θw): bending along U pairs with θv, along V with θu.
@@ -140,7 +167,7 @@ def _energy_shares(system, mass, shapes):
     return shares
 
 
-def _align_degenerate(system, mass, lam, shapes, rtol=1e-6):
+def _align_degenerate(system, frame, mass, lam, shapes, rtol=1e-6):
     """Rotate each cluster of equal frequencies so its modes separate into LOA and OLOA.
 
     At zero speed an isotropic shaft has repeated eigenvalues whose eigenvectors
@@ -156,8 +183,8 @@ def _align_degenerate(system, mass, lam, shapes, rtol=1e-6):
             j += 1
         if j - i > 1:
             block = shapes[:, i:j]
-            ul = _local(system, block)
-            fl = _local(system, np.asarray(mass) @ block)
+            ul = _local(frame, block)
+            fl = _local(frame, np.asarray(mass) @ block)
             loa = np.einsum("nkm,nkl->ml", ul[:, [0, 4]], fl[:, [0, 4]])
             first = slice(0, system.shafts[0].n_nodes)
             shaft0 = np.einsum("nkm,nkl->ml", ul[first], fl[first])
@@ -170,7 +197,7 @@ def _align_degenerate(system, mass, lam, shapes, rtol=1e-6):
     return shapes
 
 
-def _label(system, share, shape, spins, direction_names):
+def _label(system, frame, share, shape, spins, direction_names):
     lateral = sum(v for (j, c), v in share.items() if c in ("loa", "oloa"))
     torsion = sum(v for (j, c), v in share.items() if c == "torsional")
     axial = sum(v for (j, c), v in share.items() if c == "axial")
@@ -192,15 +219,15 @@ def _label(system, share, shape, spins, direction_names):
     frac = loa / max(loa + oloa, 1e-300)
     whirl = _whirl(system, shape, j, spins[j])
     direction = direction_names[0] if frac > 0.7 else direction_names[1] if frac < 0.3 else ""
-    ordinal = _bending_order(system, shape, j, 0 if frac >= 0.5 else 1)
+    ordinal = _bending_order(system, frame, shape, j, 0 if frac >= 0.5 else 1)
     label = f"{_ordinal(ordinal)} lateral{' ' + direction if direction else ''}, {names[j]}"
     return label, whirl
 
 
-def _bending_order(system, shape, shaft, component):
+def _bending_order(system, frame, shape, shaft, component):
     """1 + sign changes of the lateral deflection along the shaft (small values skipped)."""
     start = system.node_offsets()[shaft]
-    ul = _local(system, shape[:, None])[start:start + system.shafts[shaft].n_nodes, component, 0]
+    ul = _local(frame, shape[:, None])[start:start + system.shafts[shaft].n_nodes, component, 0]
     ul = ul * np.exp(-1j * np.angle(ul[np.argmax(np.abs(ul))]))
     d = np.real(ul)
     d = d[np.abs(d) > 0.05 * np.max(np.abs(d))]
@@ -215,7 +242,9 @@ def _whirl(system, shape, shaft, spin) -> str:
     n = system.shafts[shaft].n_nodes
     xy = shape.reshape(-1, 6)[start:start + n, :2]
     x, y = xy[:, 0], xy[:, 1]
-    sense = 2 * np.sum(np.imag(np.conj(x) * y)) / max(np.sum(np.abs(x) ** 2 + np.abs(y) ** 2), 1e-300)
+    # Shapes are amplitudes of e^{+iωt}: x = 1, y = −i traces x = cos ωt, y = sin ωt,
+    # a counter-clockwise orbit about +Z, for which Im(conj(x)·y) < 0; hence the minus.
+    sense = -2 * np.sum(np.imag(np.conj(x) * y)) / max(np.sum(np.abs(x) ** 2 + np.abs(y) ** 2), 1e-300)
     if abs(sense) < 0.1:
         return ""
     return "forward" if np.sign(sense) == np.sign(spin) else "backward"
@@ -235,9 +264,10 @@ def modal(system, rpm: float | None = None, n_modes: int | None = None) -> Modal
     lam, phi = np.asarray(lam), np.asarray(phi)
     n_rigid = rigid_body_count(lam)
     spins = np.asarray(system.shaft_speeds())
+    frame, direction_names = _frames(system)
     if np.all(spins == 0):
         omega = np.sqrt(np.clip(lam, 0, None))
-        shapes = _align_degenerate(system, mats.mass, lam, phi).astype(complex)
+        shapes = _align_degenerate(system, frame, mats.mass, lam, phi).astype(complex)
     else:
         omega, shapes = (np.asarray(x) for x in gyroscopic_modes(lam, phi, mats.gyroscopic))
     order = np.argsort(omega)
@@ -245,11 +275,10 @@ def modal(system, rpm: float | None = None, n_modes: int | None = None) -> Modal
     flexible = slice(n_rigid, None if n_modes is None else n_rigid + n_modes)
     shapes_f = shapes[:, flexible]
     shapes_f = shapes_f / shapes_f[np.argmax(np.abs(shapes_f), axis=0), np.arange(shapes_f.shape[1])]
-    shares = _energy_shares(system, mats.mass, shapes_f)
-    _, direction_names = _frames(system)
+    shares = _energy_shares(system, frame, mats.mass, shapes_f)
     labels, whirls = [], []
     for m in range(shapes_f.shape[1]):
-        lab, w = _label(system, shares[m], shapes_f[:, m], spins, direction_names)
+        lab, w = _label(system, frame, shares[m], shapes_f[:, m], spins, direction_names)
         labels.append(lab)
         whirls.append(w)
     return ModalResult(

@@ -174,7 +174,9 @@ def plan(system, settings: Settings, speeds=None) -> Plan:
         raise ModelError("simulate needs at least one gear pair")
     speeds = np.atleast_1d(np.asarray(system.speed if speeds is None else speeds, float))
     if np.any(~np.isfinite(speeds)) or np.any(speeds <= 0):
-        raise ModelError(f"speed = {speeds.tolist()} rad/s; valid range: > 0")
+        shown = ", ".join(f"{w * 30 / np.pi:g}" for w in speeds)
+        raise ModelError(f"input speed = {shown} rpm; valid range: > 0 rpm (give rpm=/--rpm or "
+                         "set system.speed_rpm)")
     ratio = float(_driving_speed(eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))))
     z1 = int(round(float(system.pairs[0].teeth[0])))
     top_mesh_hz = z1 * ratio * speeds.max() / (2 * np.pi)

@@ -108,7 +108,9 @@ def test_geometry_table_and_parameters(capsys):
     (["modal", "kahraman1992", "--modes", "2.5"], ["--modes", "'2.5'", "integer >= 1"]),
     (["modal", "kahraman1992", "--set", "pair.helix_angle_deg"], ["--set", "NAME=VALUE"]),
     (["campbell", "kahraman1992", "--rpm", "0:1:2", "--plot", "out.jpg2"], ["--plot", "out.jpg2", ".png"]),
-    (["simulate", "kahraman1992"], ["invalid choice", "simulate"]),
+    (["simulate", "kahraman1992"], ["input speed = 0 rpm", "> 0 rpm", "--rpm"]),
+        (["sweep", "yu2017", "--rpm", "0:100:3"], ["START = 0 rpm", "> 0 rpm"]),
+        (["simulate", "yu2017", "--rpm", "100", "--coupling", "half"], ["invalid choice", "half"]),
 ])
 def test_bad_arguments_exit_2(capsys, argv, needles):
     code, out, err = run(capsys, *argv)

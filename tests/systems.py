@@ -1,0 +1,130 @@
+"""Reference systems for the tests, built in Python (independent of any case files).
+
+- ``kahraman``: Case 1 of Yu et al. (2017), Table 1 (Kahraman et al. 1992), SPEC §11.
+- ``kubo``: Case 2, Kubo's helical pair (Tables 3-4), SPEC §11, shaft layout "C".
+- ``jeffcott``: a single overhung-disk rotor for the gyroscopic tests.
+- ``pinned_shaft``: one shaft on very stiff lateral supports at both ends.
+
+The paper's numbers used as truth by the tests are here too (``TABLE2_*``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import gearjax as gj
+
+KAHRAMAN_MATERIAL = dict(youngs_modulus=207.8e9, poisson_ratio=0.3, density=7806.0)
+KUBO_MATERIAL = dict(youngs_modulus=206e9, poisson_ratio=0.3, density=7850.0)
+
+# Inner diameters of the driven shaft's two segments for the readings of Table 1's
+# "0 10" (SPEC §12 point 1); the team's choice is "both".
+BORES = {"none": (0.0, 0.0), "one": (0.0, 0.010), "both": (0.010, 0.010)}
+
+
+def kahraman(n=8, bore="both", lever="pitch", pressure_angle_deg=20.0, mesh_stiffness=1e8,
+             driving_diameter=0.037, mounting_angle=0.0, speed=0.0):
+    """Case 1 (SPEC §11): two 2 × 127 mm shafts, gears at mid-span, bearings at the ends.
+
+    ``n`` elements per segment; ``bore`` one of ``BORES``; ``lever`` "pitch" or "base".
+    """
+    s1 = gj.Shaft(lengths=[0.127, 0.127], outer_diameters=[driving_diameter] * 2,
+                  inner_diameters=[0.0, 0.0], elements=(n, n), name="driving shaft",
+                  **KAHRAMAN_MATERIAL)
+    s2 = gj.Shaft(lengths=[0.127, 0.127], outer_diameters=[0.037] * 2,
+                  inner_diameters=list(BORES[bore]), elements=(n, n), name="driven shaft",
+                  **KAHRAMAN_MATERIAL)
+    gears = tuple(
+        gj.Disk(mass=1.84, transverse_inertia=0.0009, polar_inertia=0.0018, shaft=j, node=n, name=nm)
+        for j, nm in enumerate(("driving gear", "driven gear"))
+    )
+    kb = [1e9, 1e9, 0.0, 0.0, 0.0, 0.0]
+    bearings = tuple(gj.Bearing(stiffness=kb, shaft=j, node=k) for j in (0, 1) for k in (0, 2 * n))
+    pair = gj.GearPair(teeth=[28, 28], module=2 * 0.0445 / 28,
+                       pressure_angle=np.radians(pressure_angle_deg), helix_angle=0.0,
+                       face_width=0.02, driving=0, driven=1, mesh_stiffness=mesh_stiffness,
+                       lever_radius=lever, mounting_angle=mounting_angle)
+    return gj.System(shafts=(s1, s2), disks=gears, bearings=bearings, pairs=(pair,), speed=speed)
+
+
+def kubo_pair(x=-0.21, **kw):
+    """Kubo's helical pair (SPEC §11 Case 2), addendum referred to the transverse module."""
+    args = dict(teeth=[50, 50], module=0.003, pressure_angle=np.radians(20.0),
+                helix_angle=np.radians(25.323), face_width=0.02, driving=0, driven=1,
+                addendum_modification=[x, x], stiffness_model="contact_length",
+                stiffness_per_length=1.2e10, addendum_reference="transverse")
+    args.update(kw)
+    return gj.GearPair(**args)
+
+
+def kubo(x=-0.21, n=4, mounting_angle=0.0, rotation=1, **pair_kw):
+    """Case 2 with layout "C": overhang l3 (d1) | bearing | l1 (d2) | gear | l2 (d2) | bearing."""
+    from gearjax._geometry import gear_blank_inertia
+
+    segments = [(0.05, 0.0376), (0.1, 0.043), (0.1, 0.043)]
+    shafts = tuple(
+        gj.Shaft(lengths=[s[0] for s in segments], outer_diameters=[s[1] for s in segments],
+                 inner_diameters=[0.0] * 3, elements=(n,) * 3, name=nm, **KUBO_MATERIAL)
+        for nm in ("driving shaft", "driven shaft")
+    )
+    m, inertia, polar = gear_blank_inertia(50, 0.003, 0.02, 7850.0)
+    gears = tuple(gj.Disk(mass=m, transverse_inertia=inertia, polar_inertia=polar, shaft=j,
+                          node=2 * n, name=nm)
+                  for j, nm in enumerate(("driving gear", "driven gear")))
+    kb = [1e8, 1e8, 0.5e8, 1e6, 1e6, 0.0]
+    bearings = tuple(gj.Bearing(stiffness=kb, shaft=j, node=k) for j in (0, 1) for k in (n, 3 * n))
+    pair = kubo_pair(x, mounting_angle=mounting_angle, **pair_kw)
+    return gj.System(shafts=shafts, disks=gears, bearings=bearings, pairs=(pair,), rotation=rotation)
+
+
+def jeffcott(rotation=1, n=(4, 8), fixed_axial_torsion=False):
+    """A steel shaft (0.2 m + 0.4 m, d = 25 mm) with a heavy disk 0.2 m from one bearing.
+
+    The disk sits off mid-span so that the first bending modes tilt it and the
+    gyroscopic moment splits them into forward and backward whirl.
+    """
+    shaft = gj.Shaft(lengths=[0.2, 0.4], outer_diameters=[0.025] * 2, inner_diameters=[0.0, 0.0],
+                     elements=n, youngs_modulus=2.1e11, poisson_ratio=0.3, density=7800.0,
+                     name="rotor")
+    disk = gj.Disk(mass=5.0, transverse_inertia=0.02, polar_inertia=0.04, shaft=0, node=n[0])
+    end = [1e8, 1e8, 0.0, 0.0, 0.0, 0.0]
+    start = [1e8, 1e8, 1e8, 0.0, 0.0, 1e4] if fixed_axial_torsion else end
+    bearings = (gj.Bearing(stiffness=start, shaft=0, node=0),
+                gj.Bearing(stiffness=end, shaft=0, node=sum(n)))
+    return gj.System(shafts=(shaft,), disks=(disk,), bearings=bearings, pairs=(), rotation=rotation)
+
+
+def pinned_shaft(length, diameter, elements, support=1e11, axial=0.0, torsional=0.0,
+                 youngs_modulus=2.1e11, poisson_ratio=0.3, density=7800.0):
+    """One uniform solid shaft on lateral supports ``support`` [N/m] at both ends (no tilt
+    restraint: pinned-pinned); ``axial`` and ``torsional`` stiffness at node 0 only."""
+    shaft = gj.Shaft(lengths=[length], outer_diameters=[diameter], inner_diameters=[0.0],
+                     elements=(elements,), youngs_modulus=youngs_modulus,
+                     poisson_ratio=poisson_ratio, density=density)
+    first = [support, support, axial, 0.0, 0.0, torsional]
+    last = [support, support, 0.0, 0.0, 0.0, 0.0]
+    bearings = (gj.Bearing(stiffness=first, shaft=0, node=0),
+                gj.Bearing(stiffness=last, shaft=0, node=elements))
+    return gj.System(shafts=(shaft,), disks=(), bearings=bearings, pairs=())
+
+
+# Table 2 of Yu et al. (2017), Case 1 at 0 rpm [Hz] (SPEC §11).
+TABLE2_PRESENT = np.array([559.57, 675.08, 676.67, 678.24, 2516.11, 3296.55, 3296.55, 3327.48,
+                           3327.59, 6066.69, 6080.97, 6133.85, 6157.50])
+TABLE2_REF11 = np.array([569.93, 675.14, 677.05, 679.11, 2516.56, 3294.67, 3294.67, 3341.30,
+                         3341.30, 6051.07, 6058.55, 6071.44, 6099.14])
+TABLE2_LABELS = (
+    "coupled lateral-torsional",
+    "1st lateral OLOA, driving shaft",
+    "coupled lateral-torsional",
+    "1st lateral OLOA, driven shaft",
+    "coupled lateral-torsional",
+    "2nd lateral LOA, driving shaft",
+    "2nd lateral OLOA, driving shaft",
+    "2nd lateral OLOA, driven shaft",
+    "2nd lateral LOA, driven shaft",
+    "3rd lateral OLOA, driving shaft",
+    "coupled lateral-torsional",
+    "3rd lateral OLOA, driven shaft",
+    "coupled lateral-torsional",
+)
