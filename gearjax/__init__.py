@@ -11,6 +11,9 @@ jax.config.update("jax_enable_x64", True)
 
 from ._assembly import Matrices as Matrices  # noqa: E402
 from ._assembly import assemble as assemble
+from ._errors import HarmonicProfile as HarmonicProfile  # noqa: E402
+from ._errors import ProfileTable as ProfileTable
+from ._errors import TipRelief as TipRelief
 from ._geometry import PairGeometry as PairGeometry  # noqa: E402
 from ._geometry import gear_blank_inertia as gear_blank_inertia
 from ._geometry import pair_geometry as pair_geometry
@@ -24,21 +27,29 @@ from ._modal import ModalResult as ModalResult
 from ._modal import campbell as campbell
 from ._modal import modal as modal
 from ._modal import natural_frequencies as natural_frequencies
-from ._model import Bearing as Bearing  # noqa: E402
+from ._model import Bearing as Bearing
+from ._model import Damping as Damping  # noqa: E402
 from ._model import Disk as Disk
 from ._model import GearPair as GearPair
 from ._model import Shaft as Shaft
 from ._model import System as System
 from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402
+from ._simulate import Response as Response  # noqa: E402
+from ._simulate import Settings as Settings
+from ._simulate import simulate as simulate
+from ._sweep import SweepResult as SweepResult
+from ._sweep import run_designs as run_designs
+from ._sweep import sweep as sweep
+from ._validation import IntegrationError as IntegrationError
 from ._validation import ModelError as ModelError  # noqa: E402
 
 
 def __getattr__(name):
     # Figures import matplotlib, which most uses (and the CLI without --plot) do not need.
-    if name == "campbell_figure":
-        from ._plot import campbell_figure
+    if name in ("campbell_figure", "response_figure", "sweep_figure"):
+        from . import _plot
 
-        return campbell_figure
+        return getattr(_plot, name)
     raise AttributeError(f"module 'gearjax' has no attribute {name!r}")
 
 
