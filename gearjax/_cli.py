@@ -113,6 +113,13 @@ def _positive_range(text: str) -> tuple[float, float, int]:
     return start, stop, count
 
 
+def _positive_hz(text: str) -> float:
+    value = _number(text, "; valid range: > 0 Hz")
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: > 0 Hz")
+    return value
+
+
 def _output_path(text: str) -> Path:
     path = Path(text)
     if not path.parent.resolve().is_dir():
@@ -128,6 +135,9 @@ def _dynamics_options(p, couplings) -> None:
                         + ("; both runs the two and reports gamma (Eq. 31)" if "both" in couplings else ""))
     p.add_argument("--periods", type=_modes, default=1,
                    help="hunting periods analysed after the transient (default 1)")
+    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
+                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
+                        "(default: twice the highest mesh frequency, at least 2000 Hz)")
 
 
 def _parser() -> _Parser:
@@ -371,7 +381,8 @@ def _simulate(args) -> None:
     from ._simulate import simulate
 
     system = _dynamic_system(args)
-    response = simulate(system, rpm=args.rpm, coupling=args.coupling, periods=args.periods)
+    response = simulate(system, rpm=args.rpm, coupling=args.coupling, periods=args.periods,
+                        cutoff_hz=args.cutoff_hz)
     summary = response.summary()
     if args.output is not None:
         columns = {"time_s": response.time, "dte_m": response.dte,
@@ -410,7 +421,8 @@ def _sweep(args) -> None:
     system = _dynamic_system(args)
     start, stop, count = args.rpm
     rpm = np.linspace(start, stop, count)
-    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, periods=args.periods)
+    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, periods=args.periods,
+                   cutoff_hz=args.cutoff_hz)
     out = result.to_json()
     if args.output is not None:
         columns = {"rpm": rpm}
