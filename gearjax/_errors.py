@@ -50,6 +50,10 @@ class HarmonicProfile(eqx.Module):
             return 0.0 * s
         return self.amplitude * jnp.sin(2 * jnp.pi * self.order * s / base_pitch + self.phase)
 
+    def breakpoints(self, base_pitch, active_length):
+        """Path positions where the shape has a kink [m]: none (it is smooth)."""
+        return jnp.zeros((0,))
+
     def mean_error(self, xi, base_pitch):
         """The prescribed line-averaged error ē(ξ) of the "transmission" form [m]."""
         if self.form != "transmission":
@@ -79,6 +83,11 @@ class TipRelief(eqx.Module):
         into_tip = (s - (active_length - self.length)) if self.gear == 1 else (self.length - s)
         return -self.depth * jnp.clip(into_tip / self.length, 0.0, 1.0)
 
+    def breakpoints(self, base_pitch, active_length):
+        """The start of the relief on the path [m] (its one kink)."""
+        start = active_length - self.length if self.gear == 1 else self.length
+        return jnp.reshape(start, (1,))
+
 
 class ProfileTable(eqx.Module):
     """A measured profile: deviations ``deviation`` [m] at path positions ``position`` [m].
@@ -99,6 +108,10 @@ class ProfileTable(eqx.Module):
 
     def __call__(self, s, base_pitch, active_length):
         return jnp.interp(s, self.position, self.deviation)
+
+    def breakpoints(self, base_pitch, active_length):
+        """The table's positions [m]: the interpolant's kinks."""
+        return self.position
 
 
 ProfileShape = HarmonicProfile | TipRelief | ProfileTable

@@ -87,24 +87,43 @@ def misalignment_coefficients(pair, geometry, rotation):
     return jnp.stack([base, em(zero + 1.0, zero) - base, em(zero, zero + 1.0) - base])
 
 
+def _pieces(lead, slope, z_lo, z_hi, kinks):
+    """Split each line's face interval at the z where it crosses a profile kink.
+
+    A line sits at s = lead − slope·z, so kink s_k is at z = (lead − s_k)/slope; between
+    kinks the profile shapes are smooth and Gauss–Legendre converges fast. Returns the
+    pieces' ends (lines, pieces + 1), sorted; empty pieces have zero length.
+    """
+    if kinks.shape[0] == 0:
+        return jnp.stack([z_lo, z_hi], axis=1)
+    helical = slope > 1e-12
+    z_k = (lead[:, None] - kinks[None, :]) / jnp.where(helical, slope, 1.0)
+    z_k = jnp.where(helical, jnp.clip(z_k, z_lo[:, None], z_hi[:, None]), z_lo[:, None])
+    return jnp.sort(jnp.concatenate([z_lo[:, None], z_k, z_hi[:, None]], axis=1), axis=1)
+
+
 def profile_misalignment_integral(xi, pair, geometry, misalignment):
     """∫ (e_f1 + e_f2 + e_m) dℓ over the contact lines [m²] (Eq. 15–16, 19, 21-e).
 
-    Gauss–Legendre points on each line's part inside the active zone; profile
-    errors are functions of the path position s, misalignment of the contact
-    point (``misalignment_coefficients``), with u = active_start + s and
-    w = z − b/2. Divided by L(ξ) this is the contact-length-weighted mean ē of Eq. 25.
+    Gauss–Legendre points on each line's part inside the active zone, split at the
+    profile shapes' kinks (tip-relief start, table points) so each piece is smooth;
+    profile errors are functions of the path position s, misalignment of the contact
+    point (``misalignment_coefficients``), with u = active_start + s and w = z − b/2.
+    Divided by L(ξ) this is the contact-length-weighted mean ē of Eq. 25.
     """
     lead, slope, z_lo, z_hi = _line_segments(xi, pair, geometry)
-    half = 0.5 * (z_hi - z_lo)
-    z = 0.5 * (z_hi + z_lo)[:, None] + half[:, None] * _GAUSS_X[None, :]
-    s = lead[:, None] - slope * z
     zone = geometry.contact_ratio_transverse * geometry.base_pitch
+    kinks = jnp.concatenate([jnp.zeros((0,))] + [shape.breakpoints(geometry.base_pitch, zone)
+                                                 for shape in pair.profile_errors])
+    ends = _pieces(lead, slope, z_lo, z_hi, kinks)
+    half = 0.5 * (ends[:, 1:] - ends[:, :-1])  # (lines, pieces)
+    z = 0.5 * (ends[:, 1:] + ends[:, :-1])[..., None] + half[..., None] * _GAUSS_X
+    s = lead[:, None, None] - slope * z
     e = sum(shape(s, geometry.base_pitch, zone) for shape in pair.profile_errors)
     u = geometry.active_start + s
     w = z - 0.5 * pair.face_width
     e = e + misalignment[0] + u * misalignment[1] + w * misalignment[2]
-    weights = half[:, None] * _GAUSS_W[None, :] / jnp.cos(geometry.base_helix_angle)
+    weights = half[..., None] * _GAUSS_W / jnp.cos(geometry.base_helix_angle)
     prescribed = sum(shape.mean_error(xi, geometry.base_pitch) for shape in pair.profile_errors
                      if hasattr(shape, "mean_error"))
     return jnp.sum(weights * e) + prescribed * contact_length_at(xi, pair, geometry)
