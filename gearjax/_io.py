@@ -676,9 +676,12 @@ _PAIR_FIELDS = {
 }
 # Harmonic profile errors: overall ef on the driving gear, the driven gear's set to 0 (as yu2017).
 _PROFILE_FIELDS = {
-    "profile_error_um": [(0, UM), (1, 0.0)],
-    "profile_error_driving_um": [(0, UM)],
-    "profile_error_driven_um": [(1, UM)],
+    "profile_error_um": [("amplitude", 0, UM), ("amplitude", 1, 0.0)],
+    "profile_error_driving_um": [("amplitude", 0, UM)],
+    "profile_error_driven_um": [("amplitude", 1, UM)],
+    "profile_error_phase_deg": [("phase", 0, DEG)],
+    "profile_error_phase_driving_deg": [("phase", 0, DEG)],
+    "profile_error_phase_driven_deg": [("phase", 1, DEG)],
 }
 _DAMPING_FIELDS = {"ratio": [("ratios", 0), ("ratios", 1)], "ratio_1": [("ratios", 0)],
                    "ratio_2": [("ratios", 1)], "mesh_ratio": [("mesh_ratio", None)]}
@@ -758,9 +761,10 @@ def _registry(system) -> tuple[dict[str, Parameter], list[str]]:
                 integer=field.startswith("teeth"), canonical=listed_here)
         for field, parts in _PROFILE_FIELDS.items():
             if all(isinstance(system.pairs[p].profile_errors[g], HarmonicProfile)
-                   for p in idx for g, _ in parts):
-                add(prefix + field, [(("pairs", p, "profile_errors", g, "amplitude"), None, to_si)
-                                     for p in idx for g, to_si in parts], canonical=listed_here)
+                   for p in idx for _, g, _ in parts):
+                add(prefix + field, [(("pairs", p, "profile_errors", g, attr), None, to_si)
+                                     for p in idx for attr, g, to_si in parts],
+                    canonical=listed_here and field != "profile_error_phase_driving_deg")
     return params, listed
 
 

@@ -42,9 +42,10 @@ def symmetric_eigh(a):
     bit-identical eigenvalues; the eigenvector derivative's 1/(λj − λi) is then inf and
     its zero cotangents become NaN. Within a repeated eigenvalue the eigenvectors are
     any rotation of each other, and the natural frequencies do not depend on which, so
-    those coefficients are set to zero.
+    those coefficients are set to zero. Returns the tuple (w, v).
     """
-    return jnp.linalg.eigh(a)
+    w, v = jnp.linalg.eigh(a)
+    return w, v
 
 
 @symmetric_eigh.defjvp

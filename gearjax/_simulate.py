@@ -45,7 +45,10 @@ class Settings:
     for the mesh and gear-centre loads (``_dynamics._residual_modes``). ``rtol``/``atol``: diffrax PID
     tolerances on the scaled state (ωη, η̇). ``periods``: hunting periods analysed.
     ``samples_per_mesh``: output samples per mesh period. ``solver``: "tsit5"
-    (explicit, default) or "kvaerno5" (implicit).
+    (explicit, default) or "kvaerno5" (implicit). ``adjoint``: how ``jax.grad``/``jacfwd``
+    differentiate the solve, "recursive" (diffrax's ``RecursiveCheckpointAdjoint``:
+    reverse mode, the default) or "forward" (``ForwardMode``: forward mode only, for
+    ``jax.jvp``/``jacfwd``; ``gearjax.sensitivity`` explains the choice).
     """
 
     coupling: str = "full"
@@ -58,12 +61,15 @@ class Settings:
     settle_time_constants: float = 6.0
     solver: str = "tsit5"
     max_steps: int | None = None
+    adjoint: str = "recursive"
 
     def __post_init__(self):
         if self.coupling not in COUPLINGS:
             raise ModelError(f"coupling = {self.coupling!r}; valid values: {', '.join(COUPLINGS)}")
         if self.solver not in _SOLVERS:
             raise ModelError(f"solver = {self.solver!r}; valid values: {', '.join(_SOLVERS)}")
+        if self.adjoint not in _ADJOINTS:
+            raise ModelError(f"adjoint = {self.adjoint!r}; valid values: {', '.join(_ADJOINTS)}")
         check_positive("rtol", self.rtol)
         check_positive("atol", self.atol)
         for name in ("periods", "samples_per_mesh", "settle_revolutions"):
@@ -73,6 +79,18 @@ class Settings:
 
 
 _SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
+_ADJOINTS = ("recursive", "forward")
+_CHECKPOINTS = 1000
+
+
+def _adjoint(kind: str, max_steps: int):
+    """Reverse mode stores ``_CHECKPOINTS`` states (a few kB each; the saved outputs are
+    buffers outside them): enough that binomial checkpointing recomputes each step at
+    most twice for runs up to ~500k steps, where diffrax's default (log max_steps ≈ 13
+    checkpoints) recomputes each about five times and doubles the gradient's cost."""
+    if kind == "forward":
+        return diffrax.ForwardMode()
+    return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(_CHECKPOINTS, max_steps))
 NON_FINITE = 99  # status of a run whose state became NaN or infinite
 
 
@@ -155,7 +173,7 @@ def solve(system, settings: Settings, run: Plan):
         stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
         max_steps=run.max_steps,
         throw=False,
-        adjoint=diffrax.RecursiveCheckpointAdjoint(),
+        adjoint=_adjoint(settings.adjoint, run.max_steps),
     )
     ys = solution.ys
     eta, deta = ys[:, :n] / omega, ys[:, n:]

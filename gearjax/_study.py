@@ -1,0 +1,154 @@
+"""A design study: a scalar response of the steady-state dynamics as a pure function of
+named parameters (the dotted ``--set`` names), for sensitivities, fits and optimisation.
+
+The response runs the same ``_simulate.solve`` as ``gearjax simulate``, vmapped over the
+study's speeds; the static plan (retained modes, step budget, analysed window) is fixed
+once at the nominal design, so the response is a smooth function of every continuous
+parameter (SPEC §7–10). Teeth change the hunting period and so the plan: they are
+discrete and sweep by batching (``_grid``), not by gradients.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._io import apply_overrides, parameter
+from ._simulate import Plan, Settings, plan, solve
+from ._sweep import statistics
+from ._validation import ModelError
+
+RESPONSES = {
+    # name: (statistic, gear index or None, needs both couplings)
+    "dte_rms": ("dte_rms_m", None, False),
+    "dte_pp": ("dte_pp_m", None, False),
+    "mesh_force_rms": ("mesh_force_rms_n", None, False),
+    "loa_rms": ("loa_rms_m", 0, False),
+    "oloa_rms": ("oloa_rms_m", 0, False),
+    "loa_rms_driven": ("loa_rms_m", 1, False),
+    "oloa_rms_driven": ("oloa_rms_m", 1, False),
+    "gamma_loa": ("loa_rms_m", 0, True),
+    "gamma_oloa": ("oloa_rms_m", 0, True),
+}
+"""Per-speed responses [SI]: RMS about the mean or peak-to-peak over whole hunting periods
+(SPEC §10); LOA/OLOA of the driving gear unless ``_driven``; Γ of Eq. 31."""
+
+REDUCTIONS = ("mean", "max", "rms")
+"""How a band of speeds becomes one number. ``max`` is not differentiable where the
+maximising speed changes: its gradient is that of the response at the maximising speed."""
+
+
+def _reduce(values, how):
+    if how == "mean":
+        return jnp.mean(values)
+    if how == "max":
+        return jnp.max(values)
+    return jnp.sqrt(jnp.mean(values**2))
+
+
+def _unit_to_si(system, name) -> float:
+    """SI per unit of ``name`` (e.g. 1e-6 for ``…_um``), from its first target leaf."""
+    return parameter(system, name).targets[0][2]
+
+
+def check_names(system, names, what="parameter") -> tuple[str, ...]:
+    """Validated, de-duplicated continuous parameter names (teeth are discrete)."""
+    names = tuple(names)
+    if not names:
+        raise ModelError(f"no {what}s given; gearjax parameters MODEL lists the names")
+    for name in names:
+        if parameter(system, name).integer:
+            raise ModelError(f"{name} is a whole number of teeth, not a continuous parameter; "
+                             "sweep it with --param (batched over discrete values) instead")
+        if names.count(name) > 1:
+            raise ModelError(f"{what} {name!r} given twice")
+    return names
+
+
+def check_speeds(rpm) -> np.ndarray:
+    rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
+    if rpm.ndim != 1 or len(rpm) == 0 or np.any(~np.isfinite(rpm)) or np.any(rpm <= 0):
+        raise ModelError(f"rpm = {rpm.tolist()}; valid: one or more finite speeds > 0 rpm")
+    return rpm
+
+
+@dataclass(frozen=True, eq=False)
+class Study:
+    """``response`` of ``system`` over speeds ``rpm``, as a function of ``names``.
+
+    ``values`` are in the unit of each name (µm, deg, N/m, …). Build with ``study``.
+    """
+
+    system: object
+    names: tuple[str, ...]
+    rpm: np.ndarray
+    response: str
+    reduce: str
+    settings: Settings
+    run: Plan
+
+    def nominal(self) -> np.ndarray:
+        """The parameters' values in ``system`` [unit of each name]."""
+        return np.array([parameter(self.system, n).get(self.system) for n in self.names])
+
+    def to_si(self) -> np.ndarray:
+        """SI per unit of each name: d/d(SI) = d/d(name unit) / to_si."""
+        return np.array([_unit_to_si(self.system, n) for n in self.names])
+
+    def design(self, values):
+        """The system with the parameters set to ``values`` (tracers allowed)."""
+        return apply_overrides(self.system, dict(zip(self.names, values)))
+
+    def _stats(self, system, coupling):
+        settings = dataclasses.replace(self.settings, coupling=coupling)
+
+        def one(speed):
+            return statistics(solve(eqx.tree_at(lambda s: s.speed, system, speed), settings, self.run))
+
+        return jax.vmap(one)(jnp.asarray(self.rpm * np.pi / 30))
+
+    def per_speed(self, values):
+        """(response per speed, solver status per speed): pure JAX in ``values``."""
+        key, gear, both = RESPONSES[self.response]
+        system = self.design(values)
+        full = self._stats(system, "full" if both else self.settings.coupling)
+        value = full[key] if gear is None else full[key][:, gear]
+        status = full["status"]
+        if both:
+            simple = self._stats(system, "simplified")
+            reference = simple[key][:, gear]
+            value = (value - reference) / value
+            status = jnp.maximum(status, simple["status"])
+        return value, status
+
+    def __call__(self, values):
+        """(scalar response, worst solver status): pure JAX, differentiable in ``values``."""
+        value, status = self.per_speed(values)
+        return _reduce(value, self.reduce), jnp.max(status)
+
+
+def study(system, names, rpm=None, *, response: str = "dte_rms", reduce: str = "mean",
+          coupling: str = "full", **options) -> Study:
+    """A ``Study`` of ``response`` reduced over speeds ``rpm`` (default: the model's speed).
+
+    **Arguments**
+    - ``names``: parameter names (``gearjax parameters MODEL``), continuous ones only.
+    - ``response``: one of ``RESPONSES``; ``reduce``: one of ``REDUCTIONS``.
+    - ``coupling``: "full" or "simplified" (Γ responses run both); further keywords
+      go to ``Settings`` (``cutoff_hz``, ``rtol``, ``adjoint``, …).
+    """
+    if response not in RESPONSES:
+        raise ModelError(f"response = {response!r}; valid values: {', '.join(RESPONSES)}")
+    if reduce not in REDUCTIONS:
+        raise ModelError(f"reduce = {reduce!r}; valid values: {', '.join(REDUCTIONS)}")
+    if coupling not in ("full", "simplified"):
+        raise ModelError(f"coupling = {coupling!r}; valid values: full, simplified")
+    names = check_names(system, names)
+    rpm = check_speeds(float(system.speed) * 30 / np.pi if rpm is None else rpm)
+    settings = Settings(coupling=coupling, **options)
+    return Study(system, names, rpm, response, reduce, settings, plan(system, settings, rpm * np.pi / 30))
