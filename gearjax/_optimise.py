@@ -1,0 +1,224 @@
+"""Gradient-based design optimisation: minimise a ``Study`` response (by default the DTE
+RMS averaged over a band of speeds) over chosen continuous parameters within bounds.
+
+optax's adam moves the unconstrained z of ``_bounds.box`` (each parameter stays inside
+its interval by construction), on the objective divided by its starting value, so that
+one learning rate suits DTE in metres and mesh forces in newtons alike. Each step is one
+reverse-mode gradient of the real solve (``_study``); every step's solver status is
+checked. The best design seen is kept, not the last: adam does not descend monotonically.
+
+The result is then confirmed by an independent re-simulation: ``gearjax.sweep`` of the
+starting and the best design over the same speeds, the ordinary sweep path with its own
+plan, not the ``Study`` that was differentiated.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._bounds import box
+from ._io import apply_overrides, parameter
+from ._simulate import check_status
+from ._study import RESPONSES, _reduce, check_names, check_speeds, study
+from ._sweep import SweepResult, sweep
+from ._validation import ModelError
+
+
+def response_unit(response: str) -> str:
+    """SI unit of a ``RESPONSES`` entry ("m", "N", or "" for Γ)."""
+    key, _, both = RESPONSES[response]
+    return "" if both else {"m": "m", "n": "N"}[key.rsplit("_", 1)[1]]
+
+
+def per_speed(result: SweepResult, response: str) -> np.ndarray:
+    """``response`` at each speed of a sweep [SI]: the sweep's counterpart of
+    ``Study.per_speed`` (Γ from a ``coupling="both"`` sweep)."""
+    key, gear, both = RESPONSES[response]
+    if both:
+        return np.asarray(getattr(result, "gamma_" + key.removesuffix("_rms_m")))[:, gear]
+    values = np.asarray(result.stats[key])
+    return values if gear is None else values[:, gear]
+
+
+@dataclass(frozen=True)
+class OptimisationResult:
+    """An optimisation run: objective values [SI] and parameters [unit of each name].
+
+    ``final`` and ``parameters`` are the best iterate; ``history`` holds every step
+    ({"step", "objective", "parameters"}); ``check`` the re-simulation by
+    ``gearjax.sweep`` of the start and the best design ({"initial", "final",
+    "improved", "initial_per_speed", "final_per_speed"}), whose sweeps are ``before``
+    and ``after``.
+    """
+
+    response: str
+    reduce: str
+    rpm: np.ndarray
+    names: tuple[str, ...]
+    initial: float
+    final: float
+    initial_parameters: dict
+    parameters: dict
+    history: list
+    best_step: int
+    check: dict | None = None
+    before: SweepResult | None = field(default=None, repr=False)
+    after: SweepResult | None = field(default=None, repr=False)
+
+    @property
+    def unit(self) -> str:
+        return response_unit(self.response)
+
+    def to_json(self) -> dict:
+        out = {"objective": self.response, "reduce": self.reduce, "unit": self.unit,
+               "rpm": self.rpm.tolist(), "initial": self.initial, "final": self.final,
+               "best_step": self.best_step, "parameters": self.parameters,
+               "initial_parameters": self.initial_parameters, "history": self.history}
+        if self.check is not None:
+            out["check"] = self.check
+        return out
+
+    def figure(self, title: str | None = None):
+        """The objective per step, and the response over speed before and after
+        (from the re-simulation). Returns a matplotlib ``Figure``."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        scale, unit = display_scale(self.unit)
+        panels = 2 if self.before is not None else 1
+        fig = Figure(figsize=(5.5 * panels, 4.5), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(1, panels, squeeze=False)[0]
+        steps = [h["step"] for h in self.history]
+        axes[0].plot(steps, [scale * h["objective"] for h in self.history], marker=".")
+        axes[0].plot([self.best_step], [scale * self.final], "*", ms=12, color="tab:red", label="best")
+        label = f"{self.reduce} {self.response}" + (f" [{unit}]" if unit else "")
+        axes[0].set(xlabel="optimisation step", ylabel=label, title="objective")
+        axes[0].legend(fontsize="small")
+        if self.before is not None:
+            for result, name in ((self.before, "initial design"), (self.after, "optimised design")):
+                axes[1].plot(self.rpm, scale * per_speed(result, self.response), marker=".", label=name)
+            axes[1].set(xlabel="input speed [rpm]", title="re-simulated (gearjax.sweep)",
+                        ylabel=self.response + (f" [{unit}]" if unit else ""))
+            axes[1].legend(fontsize="small")
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+        if title:
+            fig.suptitle(title)
+        return fig
+
+
+def display_scale(unit: str) -> tuple[float, str]:
+    """Metres are shown in µm, other units as they are."""
+    return (1e6, "µm") if unit == "m" else (1.0, unit)
+
+
+def _progress(step, value, enabled):
+    if enabled:
+        sys.stderr.write(f"\r  step {step}: objective {value:.6g}")
+        sys.stderr.flush()
+
+
+def minimise(value_and_grad, z0, *, steps: int, learning_rate: float, tol: float, progress=False):
+    """adam on ``value_and_grad(z) → ((value, status), dvalue/dz)`` from ``z0``.
+
+    Runs at most ``steps`` updates and stops early once the objective changes by less
+    than ``tol`` relative to the start. Returns the (z, value) of every step; raises
+    ``IntegrationError`` at the first failed solve.
+    """
+    optimiser = optax.adam(learning_rate)
+    z = jnp.asarray(z0, float)
+    state = optimiser.init(z)
+    visited, norm = [], None
+    for step in range(steps + 1):
+        (value, status), grad = jax.device_get(value_and_grad(z))
+        check_status(status, 0, f"optimisation step {step}")
+        value = float(value)
+        visited.append((np.asarray(z), value))
+        _progress(step, value, progress)
+        if norm is None:
+            norm = abs(value) or 1.0  # the objective in units of its start: O(1) gradients
+        elif abs(value - visited[-2][1]) < tol * norm:
+            break
+        if step == steps:
+            break
+        updates, state = optimiser.update(jnp.asarray(grad) / norm, state)
+        z = optax.apply_updates(z, updates)
+    if progress:
+        sys.stderr.write("\n")
+    return visited
+
+
+def optimise(system, names, rpm=None, *, bounds: dict | None = None, response: str = "dte_rms",
+             reduce: str = "mean", steps: int = 25, learning_rate: float = 0.2, tol: float = 1e-4,
+             coupling: str = "full", check: bool = True, progress: bool | None = None,
+             **options) -> OptimisationResult:
+    """Minimise ``response`` reduced over speeds ``rpm`` [rpm] by changing ``names``.
+
+    **Arguments**
+    - ``names``: continuous parameter names (``gearjax parameters MODEL``); the search
+      starts at their values in ``system``.
+    - ``bounds``: {name: (lo, hi)} in the unit of each name (default
+      ``_bounds.default_bounds``: ≥ 0 for sizes, signed angles, (0, 1) damping ratios);
+      a start on or outside its bounds is moved inside (``_bounds.box``).
+    - ``response``: a ``_study.RESPONSES`` name (default the DTE RMS);
+      ``reduce``: "mean", "max" or "rms" over the speeds.
+    - ``steps``: adam updates at most; ``learning_rate``: in z, about the fraction of a
+      bounded interval's logit (or of a one-sided parameter's log) moved per step;
+      ``tol``: stop once a step changes the objective by less than this, relative.
+    - ``check``: re-simulate the start and the best design with ``gearjax.sweep``.
+    - ``coupling`` and further keywords go to ``Settings`` (``cutoff_hz``, ``rtol``, …).
+
+    Raises ``ModelError`` for bad input (before anything is compiled) and
+    ``IntegrationError`` if any solve fails.
+    """
+    for name, value, valid, allowed in (
+            ("steps", steps, isinstance(steps, int) and steps >= 1, "integer >= 1"),
+            ("learning_rate", learning_rate, math.isfinite(learning_rate) and learning_rate > 0, "> 0"),
+            ("tol", tol, math.isfinite(tol) and tol >= 0, ">= 0")):
+        if not valid:
+            raise ModelError(f"{name} = {value!r}; valid range: {allowed}")
+    names = check_names(system, names)
+    rpm = check_speeds(float(system.speed) * 30 / np.pi if rpm is None else rpm)
+    # the bounds are checked before the study's plan (a modal analysis) is made
+    space = box(names, [parameter(system, n).get(system) for n in names], bounds)
+    subject = study(system, names, rpm, response=response, reduce=reduce, coupling=coupling, **options)
+    loss = jax.jit(jax.value_and_grad(lambda z: subject(space.to_x(z)), has_aux=True))
+    if progress is None:
+        progress = sys.stderr.isatty()
+    visited = minimise(loss, space.to_z(space.start), steps=steps, learning_rate=learning_rate,
+                       tol=tol, progress=progress)
+    history = [{"step": k, "objective": value,
+                "parameters": dict(zip(names, np.asarray(space.to_x(z), float).tolist()))}
+               for k, (z, value) in enumerate(visited)]
+    best = min(range(len(history)), key=lambda k: history[k]["objective"])
+    result = OptimisationResult(
+        response=response, reduce=reduce, rpm=rpm, names=names,
+        initial=history[0]["objective"], final=history[best]["objective"],
+        initial_parameters=history[0]["parameters"], parameters=history[best]["parameters"],
+        history=history, best_step=best)
+    return resimulate(system, result, coupling=coupling, **options) if check else result
+
+
+def resimulate(system, result: OptimisationResult, *, coupling: str = "full", **options):
+    """``result`` with ``check`` filled in: the start and the best design swept with
+    ``gearjax.sweep`` over the same speeds, reduced as the objective was."""
+    both = RESPONSES[result.response][2]
+    values = []
+    runs = []
+    for parameters in (result.initial_parameters, result.parameters):
+        run = sweep(apply_overrides(system, parameters), result.rpm, coupling="both" if both else coupling,
+                    progress=False, **options)
+        runs.append(run)
+        values.append(per_speed(run, result.response))
+    initial, final = (float(_reduce(jnp.asarray(v), result.reduce)) for v in values)
+    check = {"initial": initial, "final": final, "improved": final < initial,
+             "initial_per_speed": values[0].tolist(), "final_per_speed": values[1].tolist()}
+    return replace(result, check=check, before=runs[0], after=runs[1])
