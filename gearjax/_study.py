@@ -1,11 +1,13 @@
 """A design study: a scalar response of the steady-state dynamics as a pure function of
 named parameters (the dotted ``--set`` names), for sensitivities, fits and optimisation.
 
-The response runs the same ``_simulate.solve`` as ``gearjax simulate``, vmapped over the
-study's speeds; the static plan (retained modes, step budget, analysed window) is fixed
-once at the nominal design, so the response is a smooth function of every continuous
-parameter (SPEC §7–10). Teeth change the hunting period and so the plan: they are
-discrete and sweep by batching (``_grid``), not by gradients.
+The response runs the same ``_simulate.solve`` as ``gearjax simulate``, over the study's
+speeds in sequence (``lax.map``: reverse mode through a ``vmap`` of diffrax solves whose
+save times differ per speed trips diffrax's save-time check); the static plan (retained
+modes, step budget, analysed window) is fixed once at the nominal design, so the response
+is a smooth function of every continuous parameter (SPEC §7–10). Teeth change the
+hunting period and so the plan: they are discrete and sweep by batching (``_grid``), not
+by gradients.
 """
 
 from __future__ import annotations
@@ -110,7 +112,7 @@ class Study:
         def one(speed):
             return statistics(solve(eqx.tree_at(lambda s: s.speed, system, speed), settings, self.run))
 
-        return jax.vmap(one)(jnp.asarray(self.rpm * np.pi / 30))
+        return jax.lax.map(one, jnp.asarray(self.rpm * np.pi / 30))
 
     def per_speed(self, values):
         """(response per speed, solver status per speed): pure JAX in ``values``."""

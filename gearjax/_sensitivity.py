@@ -1,0 +1,84 @@
+"""Design sensitivities: exact d(response)/d(parameter) of the steady-state dynamics by
+reverse-mode autodiff through the time integration.
+
+**The adjoint.** ``jax.grad`` differentiates the discretised solve (diffrax's
+``RecursiveCheckpointAdjoint``): the gradient is exact for the computed response, which
+is what finite differences of ``gearjax simulate`` see. Its cost does not grow with the
+number of parameters — on ``yu2017`` at 420 rpm ~5–6 forward solves for any count
+(``benchmarks/gradients.py``), where forward mode (``Settings(adjoint="forward")``)
+costs about one solve per parameter and wins only below ~5 of them. The continuous
+adjoint (``BacksolveAdjoint``) is ruled out: it re-integrates the damped state backwards
+in time, where the damped modes grow, over a settling time of many decay constants.
+
+**Smoothness.** kg(t) has kinks in t (contact lines entering and leaving), but the
+kinks move continuously with the parameters and the RMS over whole periods integrates
+over them, so the responses are smooth in every continuous parameter. Three things are
+not: (1) ``reduce="max"`` over speeds, whose gradient is that of the maximising speed
+and jumps where that speed changes; (2) parameters that change the static plan (teeth:
+the hunting period), rejected here; (3) a response near the solver's tolerance: the
+adaptive step sequence is frozen in the gradient but moves under finite differences,
+so FD comparisons need tolerances well below the sensitivity being checked
+(``rtol=1e-8`` resolves relative sensitivities of 1e-4 on ``yu2017``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._simulate import check_status
+from ._study import Study, study
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """A response [SI] and its gradient: ``gradient`` per SI unit of each parameter
+    (per m for ``…_um``, per rad for ``…_deg``), ``gradient_per_unit`` per unit of its name."""
+
+    names: tuple[str, ...]
+    values: dict
+    value: float
+    gradient: dict
+    gradient_per_unit: dict
+    response: str
+    reduce: str
+    rpm: np.ndarray
+
+    def to_json(self) -> dict:
+        return {"value": self.value, "gradient": self.gradient,
+                "gradient_per_unit": self.gradient_per_unit, "parameters": self.values,
+                "response": self.response, "reduce": self.reduce, "rpm": self.rpm.tolist()}
+
+
+def value_and_grad(subject: Study):
+    """The jitted x ↦ ((response, status), d response/dx) of a ``Study`` [per name unit]."""
+    return jax.jit(jax.value_and_grad(subject, has_aux=True))
+
+
+def sensitivity(system, names, rpm=None, *, response: str = "dte_rms", reduce: str = "mean",
+                coupling: str = "full", **options) -> Sensitivity:
+    """d(response)/d(parameter) of ``system`` at speeds ``rpm`` [rpm] (default: its own).
+
+    **Arguments**
+    - ``names``: continuous parameter names (``gearjax parameters MODEL``).
+    - ``response``: ``_study.RESPONSES`` (``dte_rms`` [m], ``mesh_force_rms`` [N],
+      ``gamma_oloa`` […]); ``reduce``: ``mean``, ``max`` or ``rms`` over the speeds.
+    - ``coupling`` and further keywords go to ``Settings``.
+
+    Raises ``IntegrationError`` if the solve fails.
+    """
+    subject = study(system, names, rpm, response=response, reduce=reduce, coupling=coupling, **options)
+    x0 = subject.nominal()
+    (value, status), grad = jax.device_get(value_and_grad(subject)(jnp.asarray(x0)))
+    check_status(status, 0, f"the {response} response")
+    per_unit = np.asarray(grad, float)
+    per_si = per_unit / subject.to_si()
+    return Sensitivity(
+        names=subject.names, values=dict(zip(subject.names, x0.tolist())), value=float(value),
+        gradient=dict(zip(subject.names, per_si.tolist())),
+        gradient_per_unit=dict(zip(subject.names, per_unit.tolist())),
+        response=response, reduce=reduce, rpm=subject.rpm,
+    )
