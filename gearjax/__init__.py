@@ -17,6 +17,9 @@ from ._errors import TipRelief as TipRelief
 from ._geometry import PairGeometry as PairGeometry  # noqa: E402
 from ._geometry import gear_blank_inertia as gear_blank_inertia
 from ._geometry import pair_geometry as pair_geometry
+from ._grid import GridResult as GridResult  # noqa: E402
+from ._grid import grid_sweep as grid_sweep
+from ._grid import load_grid as load_grid
 from ._mesh import averaged_structure_vector as averaged_structure_vector  # noqa: E402
 from ._mesh import local_frame as local_frame
 from ._mesh import pair_transform as pair_transform

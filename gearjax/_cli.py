@@ -180,9 +180,15 @@ def _parser() -> _Parser:
     p.add_argument("--rpm", type=_positive_range, required=True, metavar="START:STOP:COUNT",
                    help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced")
     _dynamics_options(p, ("full", "simplified", "both"))
-    p.add_argument("--chunk", type=_modes, default=16, help="speeds per compiled batch (default 16)")
-    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
-                   help="write the per-speed statistics as CSV (units in the header)")
+    p.add_argument("--param", dest="params", type=_grid_param, action="append", default=[],
+                   metavar="NAME=START:STOP:COUNT",
+                   help="sweep a parameter too, COUNT values evenly spaced in the unit of its name "
+                        "(repeatable: a cartesian grid; needs --output FILE.npz, resumable)")
+    p.add_argument("--chunk", type=_modes, default=16,
+                   help="speeds (with --param: design-speed runs) per compiled batch (default 16)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv|FILE.npz",
+                   help="write the per-speed statistics as CSV (units in the header); with --param "
+                        "the grid as .npz (README: Parameter grids)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot the sweep")
 
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")
@@ -413,14 +419,61 @@ def _simulate(args) -> None:
             print(f"wrote {path}")
 
 
+def _grid_param(text: str) -> tuple[str, tuple[float, float, int]]:
+    valid = f"valid: NAME=START:STOP:COUNT with COUNT an integer in [1, {MAX_SPEEDS}]"
+    name, sep, spec = text.partition("=")
+    parts = spec.split(":")
+    if not sep or not name.strip() or len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=START:STOP:COUNT; {valid} "
+                                         "(`gearjax parameters MODEL` lists the names)")
+    start, stop = (_number(v.strip(), f" (in {text!r}); {valid}") for v in parts[:2])
+    try:
+        count = int(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: COUNT = {parts[2]!r} is not an integer; "
+                                         f"{valid}") from None
+    if not 1 <= count <= MAX_SPEEDS:
+        raise argparse.ArgumentTypeError(f"{text!r}: COUNT = {count} is out of range; {valid}")
+    if count > 1 and stop == start:
+        raise argparse.ArgumentTypeError(f"{text!r}: COUNT = {count} values need STOP != START; {valid}")
+    return name.strip(), (start, stop, count)
+
+
+def _sweep_grid(args, rpm) -> None:
+    import numpy as np
+
+    from ._grid import grid_sweep
+
+    if args.output is None or args.output.suffix.lower() != ".npz":
+        raise ModelError(f"--param needs --output FILE.npz (got {str(args.output)!r}): the grid's "
+                         "labelled arrays, written chunk by chunk so that a rerun resumes")
+    if args.plot is not None:
+        raise ModelError("--plot is not available with --param; plot the .npz (gearjax.load_grid)")
+    system = _dynamic_system(args)
+    params = {name: np.linspace(*spec) for name, spec in args.params}
+    if len(params) < len(args.params):
+        raise ModelError(f"--param given twice for one name: {[n for n, _ in args.params]}")
+    result = grid_sweep(system, params, rpm, coupling=args.coupling, chunk=args.chunk,
+                        output=args.output, periods=args.periods, cutoff_hz=args.cutoff_hz)
+    if args.json:
+        _emit({"model": args.model, **result.to_json(), "output": str(args.output)})
+        return
+    print(f"model: {args.model}, {args.coupling} coupling, {result.status.size} runs in "
+          f"{result.meta['groups']} group(s), retained modes {result.meta['modes']}")
+    print("\n".join(result.summary()))
+    print(f"wrote {args.output}")
+
+
 def _sweep(args) -> None:
     import numpy as np
 
     from ._sweep import sweep
 
-    system = _dynamic_system(args)
     start, stop, count = args.rpm
     rpm = np.linspace(start, stop, count)
+    if args.params:
+        return _sweep_grid(args, rpm)
+    system = _dynamic_system(args)
     result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, periods=args.periods,
                    cutoff_hz=args.cutoff_hz)
     out = result.to_json()

@@ -1,0 +1,421 @@
+"""Parameter grids: the steady-state statistics of ``_sweep`` over a cartesian grid of named
+parameters × input speeds, in one jitted, vmapped computation per group of designs, in chunks
+that can be written to disk as they finish and resumed after an interruption.
+
+Layout of a grid (``GridResult``, and the ``.npz`` file of ``GridResult.save``):
+
+- ``names``: the K parameter names (the dotted ``--set`` names), in grid-axis order;
+- ``axis_0`` … ``axis_{K-1}``: each parameter's values, in the unit of its name;
+- ``rpm``: the input-shaft speeds [rpm]; ``coupling``: "full", "simplified" or "both";
+- each statistic, shaped (n_axis_0, …, n_axis_{K-1}, n_rpm), and (…, n_rpm, 2) with a last
+  [driving, driven] gear axis for ``loa_rms_m``/``oloa_rms_m``: ``dte_rms_m`` [m],
+  ``dte_pp_m`` [m], ``mesh_force_rms_n`` [N], ``loa_rms_m`` [m], ``oloa_rms_m`` [m] (SPEC §10;
+  RMS about the mean); for ``coupling="both"`` these are the full model's, the simplified
+  model's are ``simplified_<statistic>`` and ``gamma_loa``/``gamma_oloa`` (Eq. 31) are added;
+- ``status`` (…, n_rpm): the worst diffrax result code of each point's run(s), 0 = success
+  (statistics of failed points are NaN);
+- ``format``: "gearjax-grid-1".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._io import apply_overrides, model_to_toml, parameter
+from ._simulate import Plan, Settings, plan, solve
+from ._study import check_speeds
+from ._sweep import statistics
+from ._validation import IntegrationError, ModelError
+
+FORMAT = "gearjax-grid-1"
+STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "loa_rms_m", "oloa_rms_m")
+MAX_RUNS = 10_000_000
+
+
+def _couplings(coupling: str) -> tuple[str, ...]:
+    return ("full", "simplified") if coupling == "both" else (coupling,)
+
+
+def _batch(system, names, values, speeds, settings, run, couplings):
+    """Statistics of each (design ``values``, speed [rad/s]) pair; ``names`` are traced here."""
+
+    def one(v, speed):
+        design = eqx.tree_at(lambda s: s.speed, apply_overrides(system, dict(zip(names, v))), speed)
+        out = {}
+        for coupling in couplings:
+            stats = statistics(solve(design, dataclasses.replace(settings, coupling=coupling), run))
+            out.update({f"{coupling}/{k}": stats[k] for k in (*STATISTICS, "status")})
+        return out
+
+    return jax.vmap(one)(values, speeds)
+
+
+_batch_jit = jax.jit(_batch, static_argnums=(1, 4, 5, 6))
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One grid axis: a parameter name and its values (in the unit of the name)."""
+
+    name: str
+    values: np.ndarray
+    discrete: bool
+
+
+def axes(system, params) -> list[Axis]:
+    """Validated grid axes from ``{name: values}`` (or (name, values) pairs).
+
+    Unknown names raise ``ModelError`` listing the valid ones; teeth must be whole numbers;
+    the speed is swept by ``rpm``, not as a parameter.
+    """
+    items = list(params.items() if isinstance(params, dict) else params)
+    if not items:
+        raise ModelError("no parameters given; gearjax parameters MODEL lists the names")
+    out, seen = [], set()
+    for name, values in items:
+        param = parameter(system, name)
+        if param.targets[0][0] == ("speed",):
+            raise ModelError(f"{name} is swept by rpm (--rpm START:STOP:COUNT), not as a parameter")
+        if name in seen:
+            raise ModelError(f"parameter {name!r} given twice")
+        seen.add(name)
+        values = np.atleast_1d(np.asarray(values, dtype=float))
+        if values.ndim != 1 or len(values) == 0 or not np.all(np.isfinite(values)):
+            raise ModelError(f"{name} = {values.tolist()}; valid: one or more finite numbers")
+        if param.integer and np.all(np.abs(values - np.round(values)) < 1e-9):
+            values = np.round(values)  # linspace steps of whole numbers, up to rounding
+        if param.integer and np.any(values != np.round(values)):
+            raise ModelError(f"{name} = {values.tolist()}: teeth must be whole numbers; choose "
+                             "START:STOP:COUNT so that every value is an integer")
+        out.append(Axis(name, values, param.integer))
+    return out
+
+
+def _group_plan(system, cont, settings, speeds) -> Plan:
+    """A plan covering a group: the most retained modes and steps of its corner designs.
+
+    The corners (every continuous axis at its first or last value) also check the values
+    concretely (the model's constructors), before anything is compiled.
+    """
+    corners = itertools.product(*[sorted({a.values[0], a.values[-1]}) for a in cont])
+    runs = [plan(apply_overrides(system, dict(zip([a.name for a in cont], c))), settings, speeds)
+            for c in corners]
+    if len({(r.n_rigid, r.revolutions, r.samples) for r in runs}) > 1:
+        raise ModelError("the grid's corner designs differ in rigid-body modes; narrow the "
+                         "parameter ranges so that every design has the same supports")
+    return Plan(runs[0].n_rigid, max(r.n_keep for r in runs), max(r.max_steps for r in runs),
+                runs[0].revolutions, runs[0].samples)
+
+
+@dataclass(frozen=True)
+class _Group:
+    """Designs that share the discrete values (teeth), hence one plan and one compilation."""
+
+    system: object
+    run: Plan
+    pairs: np.ndarray  # (n, 2): flat design index, speed index
+
+
+def _groups(system, grid, speeds, settings) -> list[_Group]:
+    shape = tuple(len(a.values) for a in grid)
+    cont = [a for a in grid if not a.discrete]
+    disc = [i for i, a in enumerate(grid) if a.discrete]
+    members: dict[tuple, list[int]] = {}
+    for d, index in enumerate(np.ndindex(*shape)):
+        members.setdefault(tuple(index[i] for i in disc), []).append(d)
+    groups = []
+    for key, designs in members.items():
+        fixed = apply_overrides(system, {grid[i].name: grid[i].values[k] for i, k in zip(disc, key)})
+        pairs = np.array([(d, s) for d in designs for s in range(len(speeds))], dtype=np.int64)
+        groups.append(_Group(fixed, _group_plan(fixed, cont, settings, speeds), pairs))
+    return groups
+
+
+def _design_values(grid, cont_index, flat_designs) -> np.ndarray:
+    """(n, continuous axes) parameter values of flat design indices."""
+    index = np.unravel_index(flat_designs, tuple(len(a.values) for a in grid))
+    columns = [grid[i].values[index[i]] for i in cont_index]
+    return np.stack(columns, axis=-1) if columns else np.zeros((len(flat_designs), 0))
+
+
+def _progress(done, total, enabled):
+    if enabled:
+        width = 30
+        filled = int(width * done / total)
+        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _say(message):
+    sys.stderr.write(f"gearjax: {message}\n")
+    sys.stderr.flush()
+
+
+# ----------------------------------------------------------------------- chunk files
+
+
+def fingerprint(system, grid, rpm, coupling, settings: Settings, chunk: int) -> str:
+    """SHA-256 of everything that determines a grid's chunks: the model file of ``system``
+    (``model_to_toml``, after overrides), the axes, speeds, coupling, settings, chunk size."""
+    content = {"format": FORMAT, "model": model_to_toml(system),
+               "axes": [[a.name, a.values.tolist()] for a in grid], "rpm": np.asarray(rpm).tolist(),
+               "coupling": coupling, "settings": repr(settings), "chunk": chunk}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
+def _write_atomic(path: Path, write):
+    """Write via a temporary file and ``os.replace``: a killed run leaves no partial file."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class _Store:
+    """The chunk folder ``FILE.npz.chunks/``: ``manifest.json`` (the fingerprint) and one
+    ``chunk_NNNNNN.npz`` per finished chunk."""
+
+    def __init__(self, folder: Path, digest: str, total: int):
+        self.folder = folder
+        manifest = folder / "manifest.json"
+        if folder.exists():
+            try:
+                old = json.loads(manifest.read_text()).get("hash")
+            except (OSError, ValueError):
+                old = None
+            if old != digest:
+                _say(f"{folder} holds chunks of a different sweep (other model, parameters, speeds or "
+                     "settings): starting afresh")
+                self.clear()
+        folder.mkdir(exist_ok=True)
+        if not manifest.exists():
+            _write_atomic(manifest, lambda f: f.write(json.dumps({"format": FORMAT, "hash": digest,
+                                                                   "chunks": total}).encode()))
+
+    def finished(self) -> int:
+        return sum(1 for _ in self.folder.glob("chunk_*.npz"))
+
+    def path(self, i: int) -> Path:
+        return self.folder / f"chunk_{i:06d}.npz"
+
+    def load(self, i: int, n: int) -> dict | None:
+        try:
+            with np.load(self.path(i)) as data:
+                stats = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError):
+            return None
+        return stats if all(len(v) == n for v in stats.values()) else None
+
+    def save(self, i: int, stats: dict):
+        _write_atomic(self.path(i), lambda f: np.savez(f, **stats))
+
+    def clear(self):
+        if self.folder.is_dir():
+            for p in self.folder.iterdir():
+                if p.name == "manifest.json" or p.name.startswith("chunk_"):
+                    p.unlink()
+            self.folder.rmdir()
+
+
+# ----------------------------------------------------------------------- the result
+
+
+@dataclass(frozen=True)
+class GridResult:
+    """Statistics over a parameter grid × speeds [SI]; the layout is that of the module
+    docstring: ``stats[key]`` shaped (n_axis_0, …, n_axis_{K-1}, n_rpm[, 2 gears])."""
+
+    names: tuple[str, ...]
+    axes: tuple[np.ndarray, ...]
+    rpm: np.ndarray
+    coupling: str
+    stats: dict
+    status: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(a) for a in self.axes) + (len(self.rpm),)
+
+    def arrays(self) -> dict:
+        """The labelled arrays of the ``.npz`` file."""
+        out = {"format": np.array(FORMAT), "names": np.array(self.names, dtype=str),
+               "rpm": self.rpm, "coupling": np.array(self.coupling), "status": self.status}
+        out.update({f"axis_{i}": a for i, a in enumerate(self.axes)})
+        out.update(self.stats)
+        return out
+
+    def save(self, path):
+        """Write the ``.npz`` file (atomically)."""
+        _write_atomic(Path(path), lambda f: np.savez(f, **self.arrays()))
+
+    def summary(self) -> list[str]:
+        """Readable lines: the axes and where the DTE RMS is smallest and largest."""
+        lines = [f"  {n}: {len(a)} values, {a[0]:g} … {a[-1]:g}" for n, a in zip(self.names, self.axes)]
+        lines.append(f"  rpm: {len(self.rpm)} speeds, {self.rpm[0]:g} … {self.rpm[-1]:g}")
+        dte = self.stats["dte_rms_m"]
+        for what, pick in (("min", np.nanargmin), ("max", np.nanargmax)):
+            if np.all(np.isnan(dte)):
+                break
+            at = np.unravel_index(pick(dte), dte.shape)
+            where = ", ".join(f"{n}={a[j]:g}" for n, a, j in zip(self.names, self.axes, at))
+            lines.append(f"  DTE RMS {what} {dte[at] * 1e6:.4f} µm at {where}, {self.rpm[at[-1]]:g} rpm")
+        return lines
+
+    def to_json(self) -> dict:
+        out = {"names": list(self.names), "axes": {n: a.tolist() for n, a in zip(self.names, self.axes)},
+               "rpm": self.rpm.tolist(), "coupling": self.coupling}
+        out.update({k: np.asarray(v).tolist() for k, v in self.stats.items()})
+        out["status"] = self.status.tolist()
+        return out
+
+
+def load_grid(path) -> GridResult:
+    """Read a grid ``.npz`` written by ``grid_sweep``/``gearjax sweep --param`` back."""
+    with np.load(path) as data:
+        if "format" not in data.files or str(data["format"]) != FORMAT:
+            raise ModelError(f"{path}: not a gearjax grid file (format {FORMAT!r})")
+        names = tuple(str(n) for n in data["names"])
+        skip = {"format", "names", "rpm", "coupling", "status"} | {f"axis_{i}" for i in range(len(names))}
+        return GridResult(names=names, axes=tuple(data[f"axis_{i}"] for i in range(len(names))),
+                          rpm=data["rpm"], coupling=str(data["coupling"]),
+                          stats={k: data[k] for k in data.files if k not in skip},
+                          status=data["status"])
+
+
+def _assemble(grid, rpm, coupling, flat: dict) -> tuple[dict, np.ndarray]:
+    """Flat (design × speed) results → labelled statistics shaped (*axes, n_rpm[, 2])."""
+    shape = tuple(len(a.values) for a in grid) + (len(rpm),)
+    runs = _couplings(coupling)
+    status = np.max([flat[f"{c}/status"] for c in runs], axis=0)
+    failed = status != 0
+    stats = {}
+    for c in runs:
+        prefix = "simplified_" if coupling == "both" and c == "simplified" else ""
+        for k in STATISTICS:
+            v = np.array(flat[f"{c}/{k}"], dtype=float)
+            v[failed] = np.nan
+            stats[prefix + k] = v.reshape(shape + v.shape[2:])
+    if coupling == "both":
+        for d in ("loa", "oloa"):
+            full, simple = stats[f"{d}_rms_m"], stats[f"simplified_{d}_rms_m"]
+            stats[f"gamma_{d}"] = (full - simple) / full
+    return stats, status.reshape(shape).astype(np.int64)
+
+
+def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, output=None,
+               progress: bool | None = None, allow_failures: bool = False, **options) -> GridResult:
+    """Steady-state statistics over a cartesian parameter grid × speeds, batched and chunked.
+
+    **Arguments**
+    - ``system``: a ``System``; ``params``: ``{name: values}`` (the ``--set`` names, values in
+      the unit of each name), an ordered cartesian grid; ``rpm``: input-shaft speeds [rpm] > 0.
+    - ``coupling``: "full", "simplified" or "both" (both models and Γ, Eq. 31).
+    - ``chunk``: (design, speed) runs per compiled batch; the last chunk is padded, so every
+      chunk of a group has one compiled shape.
+    - ``output``: a ``.npz`` path: write the result there, and each finished chunk to the folder
+      ``<output>.chunks/`` as it goes (atomically), with a manifest holding ``fingerprint``.
+      A run with the same arguments resumes from the finished chunks; one with other arguments
+      starts afresh. The folder is removed once the result is written.
+    - ``progress``: a progress bar on stderr (default: on a terminal, with more than one chunk).
+    - ``allow_failures``: return failed points as NaN (``status`` ≠ 0) instead of raising
+      ``IntegrationError`` (which is raised after ``output`` is written).
+    - further keywords go to ``Settings`` (``cutoff_hz``, ``periods``, ``rtol``, …).
+
+    Continuous parameters are vmapped (``apply_overrides`` inside the vmapped function). Teeth
+    are discrete: they change the hunting period and so the static ``Plan``; the designs that
+    share their teeth values form a group with one plan and one compiled function. A group's
+    plan is computed at its corner designs (each continuous axis at its ends), taking the most
+    retained modes and steps of them: a mode that crosses the cut-off only inside the ranges
+    is not detected.
+    """
+    rpm = check_speeds(rpm)
+    if coupling not in ("full", "simplified", "both"):
+        raise ModelError(f"coupling = {coupling!r}; valid values: full, simplified, both")
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ModelError(f"chunk = {chunk!r}; valid range: integer >= 1")
+    grid = axes(system, params)
+    total = int(np.prod([len(a.values) for a in grid])) * len(rpm)
+    if total > MAX_RUNS:
+        raise ModelError(f"the grid has {total} runs (designs × speeds); valid: at most {MAX_RUNS}")
+    settings = Settings(**options)
+    speeds = rpm * np.pi / 30
+    groups = _groups(system, grid, speeds, settings)
+    chunk = min(chunk, max(len(g.pairs) for g in groups))
+    store = None
+    if output is not None:
+        output = Path(output)
+        digest = fingerprint(system, grid, rpm, coupling, settings, chunk)
+        n_chunks = sum(-(-len(g.pairs) // chunk) for g in groups)
+        store = _Store(Path(str(output) + ".chunks"), digest, n_chunks)
+        finished = store.finished()
+        if finished:
+            _say(f"resuming {output}: reusing {finished} of {n_chunks} finished chunks in {store.folder}")
+    cont_index = [i for i, a in enumerate(grid) if not a.discrete]
+    names = tuple(grid[i].name for i in cont_index)
+    if progress is None:
+        progress = sys.stderr.isatty() and total > chunk
+
+    flat: dict = {}
+    order, pieces, reused, done, i = [], [], 0, 0, 0
+    for group in groups:
+        for start in range(0, len(group.pairs), chunk):
+            part = group.pairs[start:start + chunk]
+            stats = store.load(i, len(part)) if store is not None else None
+            if stats is not None:
+                reused += 1
+            else:
+                padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
+                values = _design_values(grid, cont_index, padded[:, 0])
+                out = jax.device_get(_batch_jit(group.system, names, jnp.asarray(values),
+                                                jnp.asarray(speeds[padded[:, 1]]), settings,
+                                                group.run, _couplings(coupling)))
+                stats = {k: np.asarray(v)[: len(part)] for k, v in out.items()}
+                if store is not None:
+                    store.save(i, stats)
+            order.append(part)
+            pieces.append(stats)
+            i += 1
+            done += len(part)
+            _progress(done, total, progress)
+    pairs = np.concatenate(order)
+    flat_index = pairs[:, 0] * len(rpm) + pairs[:, 1]
+    for key in pieces[0]:
+        values = np.concatenate([p[key] for p in pieces])
+        arranged = np.empty_like(values)
+        arranged[flat_index] = values
+        flat[key] = arranged.reshape((-1, len(rpm)) + values.shape[1:])
+    stats, status = _assemble(grid, rpm, coupling, flat)
+    meta = {"groups": len(groups), "modes": [g.run.n_keep for g in groups],
+            "max_steps": [g.run.max_steps for g in groups], "chunks": i, "reused_chunks": reused}
+    result = GridResult(tuple(a.name for a in grid), tuple(a.values for a in grid), rpm, coupling,
+                        stats, status, meta)
+    if output is not None:
+        result.save(output)
+        store.clear()
+    if np.any(status != 0) and not allow_failures:
+        bad = np.argwhere(status != 0)
+        shown = "; ".join(", ".join(f"{a.name}={a.values[j]:g}" for a, j in zip(grid, b[:-1]))
+                          + f", {rpm[b[-1]]:g} rpm" for b in bad[:5])
+        where = f" ({len(bad)} of {status.size} runs; their statistics are NaN in {output})" if output \
+            else f" ({len(bad)} of {status.size} runs)"
+        raise IntegrationError(f"time integration failed at {shown}{where}: diffrax result codes "
+                               f"{sorted(set(status[status != 0].tolist()))}; try a larger max_steps, "
+                               "a lower cutoff_hz or looser tolerances")
+    return result

@@ -1,0 +1,134 @@
+"""Parameter grids (gearjax._grid, `gearjax sweep --param`): a grid equals the single runs it
+batches, an interrupted sweep resumes to the same file, and bad --param inputs exit 2."""
+
+import contextlib
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import gearjax as gj
+from gearjax import _grid
+from gearjax._cli import main
+from gearjax._simulate import Settings
+
+ECC, EF = "gear.driving.eccentricity_um", "pair.profile_error_um"
+ARGS = ["sweep", "yu2017", "--rpm", "420:900:2", "--param", f"{ECC}=0:50:2", "--param", f"{EF}=5:10:2",
+        "--cutoff-hz", "1500", "--chunk", "1"]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted grid run through the CLI (in-process): its file and its JSON."""
+    path = tmp_path_factory.mktemp("grid") / "ref.npz"
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        assert main([*ARGS, "--output", str(path), "--json"]) == 0
+    assert buffer.getvalue().count("\n") == 1  # exactly one JSON object
+    return gj.load_grid(path), json.loads(buffer.getvalue())
+
+
+def test_grid_equals_single_sweeps(reference):
+    grid, out = reference
+    assert grid.names == (ECC, EF) and grid.shape == (2, 2, 2)
+    np.testing.assert_array_equal(grid.axes[0], [0, 50])
+    np.testing.assert_array_equal(grid.rpm, [420, 900])
+    assert grid.stats["loa_rms_m"].shape == (2, 2, 2, 2) and not np.any(grid.status)
+    for i, ecc in enumerate(grid.axes[0]):
+        for j, ef in enumerate(grid.axes[1]):
+            design = gj.apply_overrides(gj.load_model("yu2017"), {ECC: ecc, EF: ef})
+            single = gj.sweep(design, grid.rpm, cutoff_hz=1500)
+            for key in _grid.STATISTICS:
+                # A batched design rounds differently from a single one, so the adaptive steps
+                # differ: agreement to ~the integrator's rtol (1e-5), exact when e = 0.
+                np.testing.assert_allclose(grid.stats[key][i, j], single.stats[key], rtol=1e-4,
+                                           err_msg=f"{key} at {ECC}={ecc}, {EF}={ef}")
+    # The profile error drives the DTE at these speeds: doubling ef about doubles it.
+    ratio = grid.stats["dte_rms_m"][0, 1] / grid.stats["dte_rms_m"][0, 0]
+    assert np.all((ratio > 1.8) & (ratio < 2.2))
+    # --json holds the same content as the file.
+    assert out["names"] == [ECC, EF] and out["axes"][EF] == [5.0, 10.0]
+    for key in _grid.STATISTICS:
+        np.testing.assert_array_equal(np.array(out[key]), grid.stats[key])
+    np.testing.assert_array_equal(np.array(out["status"]), grid.status)
+
+
+def test_killed_sweep_resumes_to_the_same_file(reference, tmp_path):
+    grid, _ = reference
+    path = tmp_path / "out.npz"
+    chunks = tmp_path / "out.npz.chunks"
+    command = [sys.executable, "-m", "gearjax", *ARGS, "--output", str(path)]
+    # A persistent compilation cache lets the rerun skip most of the compile.
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "cache"),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "OPENBLAS_NUM_THREADS": "1"}
+    first = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    while not list(chunks.glob("chunk_*.npz")):
+        assert first.poll() is None, first.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    first.stderr.close()
+    assert not path.exists()  # interrupted before the end
+    done = len(list(chunks.glob("chunk_*.npz")))
+    assert 1 <= done < 8
+    second = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr
+    assert f"reusing {done} of 8 finished chunks" in second.stderr
+    assert path.exists() and not chunks.exists()
+    again = gj.load_grid(path)
+    assert again.names == grid.names and again.coupling == "full"
+    for key in grid.stats:
+        np.testing.assert_array_equal(again.stats[key], grid.stats[key], err_msg=key)
+    np.testing.assert_array_equal(again.status, grid.status)
+
+
+def test_other_arguments_start_afresh(tmp_path, capsys):
+    system = gj.load_model("yu2017")
+    grid = _grid.axes(system, {EF: [5.0, 10.0]})
+    settings = Settings(cutoff_hz=1500)
+    digest = _grid.fingerprint(system, grid, [420.0], "full", settings, 1)
+    assert digest == _grid.fingerprint(system, grid, [420.0], "full", settings, 1)
+    for other in (_grid.fingerprint(gj.apply_overrides(system, {ECC: 10.0}), grid, [420.0], "full",
+                                    settings, 1),
+                  _grid.fingerprint(system, grid, [420.0], "both", settings, 1),
+                  _grid.fingerprint(system, grid, [420.0], "full", Settings(cutoff_hz=2000), 1),
+                  _grid.fingerprint(system, grid, [420.0], "full", settings, 2)):
+        assert other != digest
+    folder = tmp_path / "o.npz.chunks"
+    store = _grid._Store(folder, digest, 2)
+    store.save(0, {"full/status": np.zeros(1)})
+    assert _grid._Store(folder, digest, 2).finished() == 1
+    assert _grid._Store(folder, "another", 2).finished() == 0
+    assert "starting afresh" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("param, message", [
+    ("pair.helix_angel_deg=20:30:2", "unknown parameter 'pair.helix_angel_deg' (did you mean "),
+    (f"{EF}=5:10:0", "COUNT = 0 is out of range"),
+    (f"{EF}=5:10:2.5", "COUNT = '2.5' is not an integer"),
+    (f"{EF}=5:x:2", "'x' is not a number"),
+    (f"{EF}=5:5:3", "need STOP != START"),
+    ("pair.teeth=40:50:4", "teeth must be whole numbers"),
+    ("system.speed_rpm=100:200:2", "swept by rpm"),
+])
+def test_bad_param_exits_2(param, message, tmp_path, capsys):
+    path = tmp_path / "o.npz"
+    code = main(["sweep", "yu2017", "--rpm", "420:420:1", "--param", param, "--output", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+    if "unknown" in message:
+        assert "valid names:" in err and "pair.helix_angle_deg" in err
+    assert not path.exists() and not (tmp_path / "o.npz.chunks").exists()
+
+
+def test_grid_needs_npz_output(capsys):
+    code = main(["sweep", "yu2017", "--rpm", "420:420:1", "--param", f"{EF}=5:10:2"])
+    assert code == 2 and "--param needs --output FILE.npz" in capsys.readouterr().err
