@@ -319,6 +319,39 @@ def _assemble(grid, rpm, coupling, flat: dict) -> tuple[dict, np.ndarray]:
     return stats, status.reshape(shape).astype(np.int64)
 
 
+def _run_chunk(group, part, chunk, grid, speeds, settings, couplings) -> dict:
+    """Statistics of the (design, speed) runs ``part`` of a group, padded to ``chunk`` runs."""
+    padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
+    cont_index = [i for i, a in enumerate(grid) if not a.discrete]
+    values = _design_values(grid, cont_index, padded[:, 0])
+    names = tuple(grid[i].name for i in cont_index)
+    out = jax.device_get(_batch_jit(group.system, names, jnp.asarray(values),
+                                    jnp.asarray(speeds[padded[:, 1]]), settings, group.run, couplings))
+    return {k: np.asarray(v)[: len(part)] for k, v in out.items()}
+
+
+def _unflatten(pairs, pieces, n_rpm) -> dict:
+    """Chunk results in run order → arrays indexed (flat design, speed, …)."""
+    flat_index = pairs[:, 0] * n_rpm + pairs[:, 1]
+    out = {}
+    for key in pieces[0]:
+        values = np.concatenate([p[key] for p in pieces])
+        arranged = np.empty_like(values)
+        arranged[flat_index] = values
+        out[key] = arranged.reshape((-1, n_rpm) + values.shape[1:])
+    return out
+
+
+def _failures(grid, rpm, status, output) -> str:
+    bad = np.argwhere(status != 0)
+    shown = "; ".join(", ".join(f"{a.name}={a.values[j]:g}" for a, j in zip(grid, b[:-1]))
+                      + f", {rpm[b[-1]]:g} rpm" for b in bad[:5])
+    where = f"; their statistics are NaN in {output}" if output is not None else ""
+    return (f"time integration failed at {shown} ({len(bad)} of {status.size} runs{where}): diffrax "
+            f"result codes {sorted(set(status[status != 0].tolist()))}; try a larger max_steps, a "
+            "lower cutoff_hz or looser tolerances")
+
+
 def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, output=None,
                progress: bool | None = None, allow_failures: bool = False, **options) -> GridResult:
     """Steady-state statistics over a cartesian parameter grid × speeds, batched and chunked.
@@ -358,64 +391,38 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     speeds = rpm * np.pi / 30
     groups = _groups(system, grid, speeds, settings)
     chunk = min(chunk, max(len(g.pairs) for g in groups))
-    store = None
+    parts = [(group, group.pairs[start:start + chunk]) for group in groups
+             for start in range(0, len(group.pairs), chunk)]
+    store, finished = None, 0
     if output is not None:
         output = Path(output)
         digest = fingerprint(system, grid, rpm, coupling, settings, chunk)
-        n_chunks = sum(-(-len(g.pairs) // chunk) for g in groups)
-        store = _Store(Path(str(output) + ".chunks"), digest, n_chunks)
+        store = _Store(Path(str(output) + ".chunks"), digest, len(parts))
         finished = store.finished()
         if finished:
-            _say(f"resuming {output}: reusing {finished} of {n_chunks} finished chunks in {store.folder}")
-    cont_index = [i for i, a in enumerate(grid) if not a.discrete]
-    names = tuple(grid[i].name for i in cont_index)
+            _say(f"resuming {output}: reusing {finished} of {len(parts)} finished chunks in {store.folder}")
     if progress is None:
         progress = sys.stderr.isatty() and total > chunk
-
-    flat: dict = {}
-    order, pieces, reused, done, i = [], [], 0, 0, 0
-    for group in groups:
-        for start in range(0, len(group.pairs), chunk):
-            part = group.pairs[start:start + chunk]
-            stats = store.load(i, len(part)) if store is not None else None
-            if stats is not None:
-                reused += 1
-            else:
-                padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
-                values = _design_values(grid, cont_index, padded[:, 0])
-                out = jax.device_get(_batch_jit(group.system, names, jnp.asarray(values),
-                                                jnp.asarray(speeds[padded[:, 1]]), settings,
-                                                group.run, _couplings(coupling)))
-                stats = {k: np.asarray(v)[: len(part)] for k, v in out.items()}
-                if store is not None:
-                    store.save(i, stats)
-            order.append(part)
-            pieces.append(stats)
-            i += 1
-            done += len(part)
-            _progress(done, total, progress)
-    pairs = np.concatenate(order)
-    flat_index = pairs[:, 0] * len(rpm) + pairs[:, 1]
-    for key in pieces[0]:
-        values = np.concatenate([p[key] for p in pieces])
-        arranged = np.empty_like(values)
-        arranged[flat_index] = values
-        flat[key] = arranged.reshape((-1, len(rpm)) + values.shape[1:])
+    pieces, done = [], 0
+    for i, (group, part) in enumerate(parts):
+        stats = store.load(i, len(part)) if store is not None else None
+        if stats is None:
+            stats = _run_chunk(group, part, chunk, grid, speeds, settings, _couplings(coupling))
+            if store is not None:
+                store.save(i, stats)
+        pieces.append(stats)
+        done += len(part)
+        _progress(done, total, progress)
+    flat = _unflatten(np.concatenate([part for _, part in parts]), pieces, len(rpm))
     stats, status = _assemble(grid, rpm, coupling, flat)
     meta = {"groups": len(groups), "modes": [g.run.n_keep for g in groups],
-            "max_steps": [g.run.max_steps for g in groups], "chunks": i, "reused_chunks": reused}
+            "max_steps": [g.run.max_steps for g in groups], "chunks": len(parts),
+            "reused_chunks": finished}
     result = GridResult(tuple(a.name for a in grid), tuple(a.values for a in grid), rpm, coupling,
                         stats, status, meta)
     if output is not None:
         result.save(output)
         store.clear()
     if np.any(status != 0) and not allow_failures:
-        bad = np.argwhere(status != 0)
-        shown = "; ".join(", ".join(f"{a.name}={a.values[j]:g}" for a, j in zip(grid, b[:-1]))
-                          + f", {rpm[b[-1]]:g} rpm" for b in bad[:5])
-        where = f" ({len(bad)} of {status.size} runs; their statistics are NaN in {output})" if output \
-            else f" ({len(bad)} of {status.size} runs)"
-        raise IntegrationError(f"time integration failed at {shown}{where}: diffrax result codes "
-                               f"{sorted(set(status[status != 0].tolist()))}; try a larger max_steps, "
-                               "a lower cutoff_hz or looser tolerances")
+        raise IntegrationError(_failures(grid, rpm, status, output))
     return result
