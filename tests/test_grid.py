@@ -132,3 +132,30 @@ def test_bad_param_exits_2(param, message, tmp_path, capsys):
 def test_grid_needs_npz_output(capsys):
     code = main(["sweep", "yu2017", "--rpm", "420:420:1", "--param", f"{EF}=5:10:2"])
     assert code == 2 and "--param needs --output FILE.npz" in capsys.readouterr().err
+
+
+def test_teeth_group_designs_by_plan():
+    system = gj.load_model("yu2017")
+    grid = _grid.axes(system, {EF: [5.0, 10.0], "pair.teeth": np.linspace(40, 50, 2)})
+    groups = _grid._groups(system, grid, np.array([420.0]) * np.pi / 30, Settings(cutoff_hz=1500))
+    assert len(groups) == 2
+    for k, (z, group) in enumerate(zip((40, 50), groups)):
+        assert [float(t) for t in group.system.pairs[0].teeth] == [z, z]
+        # Z1 = Z2: one revolution per hunting period, 32 samples per mesh period
+        assert group.run.revolutions == 1 and group.run.samples == 32 * z
+        # flat design index = i_EF * 2 + i_teeth: each group holds one teeth value, both EF values
+        np.testing.assert_array_equal(group.pairs[:, 0], [k, 2 + k])
+
+
+def test_failed_points_are_nan_and_named():
+    system = gj.load_model("yu2017")
+    grid = _grid.axes(system, {EF: [5.0, 10.0]})
+    rpm = np.array([420.0, 900.0])
+    flat = {f"full/{k}": np.ones((2, 2, 2) if k in ("loa_rms_m", "oloa_rms_m") else (2, 2))
+            for k in _grid.STATISTICS}
+    flat["full/status"] = np.array([[0, 0], [0, 4]])
+    stats, status = _grid._assemble(grid, rpm, "full", flat)
+    assert np.isnan(stats["dte_rms_m"][1, 1]) and np.all(np.isnan(stats["loa_rms_m"][1, 1]))
+    assert np.sum(np.isnan(stats["dte_rms_m"])) == 1 and status[1, 1] == 4
+    message = _grid._failures(grid, rpm, status, "o.npz")
+    assert f"{EF}=10, 900 rpm" in message and "1 of 4 runs" in message and "[4]" in message
