@@ -19,9 +19,11 @@ mesh compliance (at 420 rpm the Kubo DTE was 1.8 µm with a 3 kHz cut-off and
 
 from __future__ import annotations
 
+import functools
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -106,11 +108,22 @@ def _mesh_damper(system, pair, mean_kg):
     return 2 * system.damping.mesh_ratio * jnp.sqrt(mean_kg * me)
 
 
+@jax.jit
+def _eigenvalues(system):
+    # jit: op-by-op assembly and eigh cost several times one compiled call per process
+    mats = assemble(system)
+    return mass_normalised_modes(mats.mass, mats.total_stiffness())[0]
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def settling_rate(system, n_rigid: int, n_keep: int):
+    """The slowest decay rate ζω [1/s] of the damped retained modes (``Reduced.decay_rate``)."""
+    return reduce(system, n_rigid, n_keep).decay_rate
+
+
 def mode_count(system, cutoff_hz: float) -> tuple[int, int]:
     """(rigid-body modes, retained flexible modes below ``cutoff_hz``), from concrete values."""
-    mats = assemble(system)
-    lam, _ = mass_normalised_modes(mats.mass, mats.total_stiffness())
-    lam = np.asarray(lam)
+    lam = np.asarray(_eigenvalues(system))
     n_rigid = rigid_body_count(lam)
     f = np.sqrt(np.clip(lam[n_rigid:], 0, None)) / (2 * np.pi)
     n_keep = int(np.sum(f < cutoff_hz))
@@ -189,7 +202,9 @@ def reduce(system, n_rigid: int, n_keep: int) -> Reduced:
         gear_rows=jnp.stack(rows) if rows else jnp.zeros((0, 3, n_keep)),
         gear_static=jnp.stack(gear_static) if rows else jnp.zeros((0, 3)),
         spins=jnp.stack([spins[d.shaft] for d in system.disks]) if rows else jnp.zeros(0),
-        decay_rate=jnp.min(modal_zeta * omega),
+        # The settling rule follows the slowest *damped* mode: an undamped one (a lateral
+        # mode the mesh damper does not reach) never decays, and unexcited it stays at rest.
+        decay_rate=jnp.min(jnp.where(modal_zeta > 1e-9, modal_zeta * omega, jnp.inf)),
         geometries=tuple(g for g, _, _ in states),
         contact_stiffness=jnp.stack([contact_stiffness(p, g) for p, (g, _, _) in zip(pairs, states)])
         if pairs else jnp.zeros(0),

@@ -30,7 +30,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._assembly import pair_state
-from ._dynamics import COUPLINGS, acceleration, hunting_revolutions, mesh_state, mode_count, reduce
+from ._dynamics import (
+    COUPLINGS,
+    acceleration,
+    hunting_revolutions,
+    mesh_state,
+    mode_count,
+    reduce,
+    settling_rate,
+)
 from ._excitation import check_line_count
 from ._mesh import local_frame
 from ._validation import IntegrationError, ModelError, check_positive
@@ -205,8 +213,12 @@ def plan(system, settings: Settings, speeds=None) -> Plan:
     revolutions = hunting_revolutions(system) * settings.periods
     max_steps = settings.max_steps
     if max_steps is None:
-        # Steps scale with the duration in periods of the highest retained mode.
-        span = (settings.settle_revolutions + 3 + revolutions) * 2 * np.pi / (ratio * speeds.min())
+        # Steps scale with the duration in periods of the highest retained mode; the
+        # settling time is the longer of the two rules of ``_time_grid``.
+        revolution = 2 * np.pi / (ratio * speeds.min())
+        decay = float(settling_rate(system, n_rigid, n_keep))
+        settle = max(settings.settle_revolutions * revolution, settings.settle_time_constants / decay)
+        span = settle + (3 + revolutions) * revolution
         max_steps = int(min(4_000_000, 200 * cutoff * span + 20_000))
     return Plan(n_rigid, n_keep, max_steps, revolutions, revolutions * z1 * settings.samples_per_mesh)
 

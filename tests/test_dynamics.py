@@ -84,6 +84,31 @@ def test_transmission_error_response_matches_frequency_response():
     assert gj_rms(response.dte) == pytest.approx(expected_rms, rel=1e-2)
 
 
+def test_mesh_damper_response_matches_frequency_response():
+    """Damping model "mesh": C = c·V0·V0ᵀ + bearing dampers, c = 2 ζm √(k̄g·me),
+    me = 1/(Rb1²/Ip1 + Rb2²/Ip2), no Rayleigh part; the DTE amplitude again equals the
+    complex solve of the full model."""
+    amplitude, zeta_m = 5e-6, 0.08
+    base = pair_system(ef=amplitude, torque=0.0, rpm=2400.0)
+    bearings = tuple(eqx.tree_at(lambda b: b.damping, b, jnp.array([3e3, 3e3, 0, 0, 0, 0.0]))
+                     for b in base.bearings)
+    system = eqx.tree_at(lambda s: (s.damping, s.bearings), base,
+                         (gj.Damping(mesh_ratio=zeta_m, model="mesh"), bearings))
+    response = simulate(system, periods=2)
+    mats = gj.assemble(system)
+    M, K, G = (np.asarray(a) for a in (mats.mass, mats.total_stiffness(),
+                                       mats.gyroscopic + mats.bearing_damping))
+    v0 = np.asarray(mats.mesh_vectors[0])
+    kg = float(mats.mean_mesh_stiffness[0])
+    rb = np.asarray(gj.pair_geometry(system.pairs[0], 1).base_radii)
+    me = 1 / (rb[0] ** 2 / 6e-3 + rb[1] ** 2 / 6e-3)
+    C = 2 * zeta_m * np.sqrt(kg * me) * np.outer(v0, v0)
+    omega_m = 30 * 2400 * np.pi / 30
+    H = K - omega_m**2 * M + 1j * omega_m * (C + G)
+    x = np.linalg.lstsq(H, v0 * kg * amplitude, rcond=None)[0]
+    assert gj_rms(response.dte) == pytest.approx(abs(v0 @ x) / np.sqrt(2), rel=1e-2)
+
+
 def gj_rms(x):
     x = np.asarray(x)
     return float(np.sqrt(np.mean((x - x.mean()) ** 2)))
