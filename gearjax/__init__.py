@@ -14,6 +14,9 @@ from ._assembly import assemble as assemble
 from ._errors import HarmonicProfile as HarmonicProfile  # noqa: E402
 from ._errors import ProfileTable as ProfileTable
 from ._errors import TipRelief as TipRelief
+from ._fit import FitResult as FitResult  # noqa: E402
+from ._fit import fit as fit
+from ._fit import read_measurement as read_measurement
 from ._geometry import PairGeometry as PairGeometry  # noqa: E402
 from ._geometry import gear_blank_inertia as gear_blank_inertia
 from ._geometry import pair_geometry as pair_geometry

@@ -120,6 +120,45 @@ def _positive_hz(text: str) -> float:
     return value
 
 
+def _tolerance(text: str) -> float:
+    value = _number(text, "; valid range: 0 < TOL < 1")
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: 0 < TOL < 1")
+    return value
+
+
+def _speed_band(text: str) -> list[float]:
+    """One speed R or a band START:STOP:COUNT [rpm], all > 0."""
+    if ":" not in text:
+        return [_positive_speed(text)]
+    start, stop, count = _positive_range(text)
+    return [start + (stop - start) * i / max(count - 1, 1) for i in range(count)]
+
+
+def _name_list(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of parameter names "
+                                         "(`gearjax parameters MODEL` lists them)")
+    return names
+
+
+def _positive_number(text: str) -> float:
+    value = _number(text, "; valid range: > 0")
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: > 0")
+    return value
+
+
+def _bounds(text: str) -> tuple[str, tuple[float, float]]:
+    from ._bounds import parse_bounds
+
+    try:
+        return parse_bounds(text)
+    except ModelError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def _output_path(text: str) -> Path:
     path = Path(text)
     if not path.parent.resolve().is_dir():
@@ -138,6 +177,16 @@ def _dynamics_options(p, couplings) -> None:
     p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
                    help="keep the flexible modes below HZ, plus residual-flexibility vectors "
                         "(default: twice the highest mesh frequency, at least 2000 Hz)")
+
+
+def _response_options(p) -> None:
+    from ._study import REDUCTIONS, RESPONSES
+
+    p.add_argument("--response", choices=list(RESPONSES), default="dte_rms",
+                   help="per-speed response (default dte_rms: DTE RMS [m]; LOA/OLOA of the driving "
+                        "gear; gamma_* by Eq. 31)")
+    p.add_argument("--reduce", choices=REDUCTIONS, default="mean",
+                   help="over the speeds: mean (default), max or rms")
 
 
 def _parser() -> _Parser:
@@ -190,6 +239,46 @@ def _parser() -> _Parser:
                    help="write the per-speed statistics as CSV (units in the header); with --param "
                         "the grid as .npz (README: Parameter grids)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot the sweep")
+
+    p = model_command("sensitivity", "gradient of a steady-state response with respect to parameters "
+                      "(reverse-mode autodiff through the time integration)")
+    p.add_argument("--rpm", type=_speed_band, required=True, metavar="R|START:STOP:COUNT",
+                   help="input-shaft speed [rpm], or a band of COUNT speeds")
+    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
+                   help="parameter names, as for --set (`gearjax parameters MODEL`)")
+    _response_options(p)
+    _dynamics_options(p, ("full", "simplified"))
+    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
+                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
+                        "1e-6 of it); tighter for comparisons with finite differences")
+
+    from ._study import REDUCTIONS, RESPONSES
+
+    p = model_command("optimise", "minimise a steady-state response over a speed band by changing "
+                      "parameters within bounds (adam on gradients through the time integration)")
+    p.add_argument("--rpm", type=_speed_band, required=True, metavar="START:STOP:COUNT",
+                   help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced (or one speed R)")
+    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
+                   help="the design parameters, as for --set (`gearjax parameters MODEL`)")
+    p.add_argument("--bounds", type=_bounds, action="append", default=[], metavar="NAME=LO:HI",
+                   help="bounds of a parameter in the unit of its name, either side may be empty "
+                        "(repeatable; default: >= 0 for sizes, signed angles, 0:1 damping ratios)")
+    p.add_argument("--objective", choices=list(RESPONSES), default="dte_rms",
+                   help="per-speed response to minimise (default dte_rms: DTE RMS [m])")
+    p.add_argument("--reduce", choices=REDUCTIONS, default="mean",
+                   help="over the speeds: mean (default), max or rms")
+    p.add_argument("--steps", type=_modes, default=25, help="optimiser steps at most (default 25)")
+    p.add_argument("--learning-rate", type=_positive_number, default=0.2, metavar="LR",
+                   help="adam's step in the unconstrained parameters (default 0.2)")
+    p.add_argument("--tol", type=_tolerance, default=1e-4, metavar="TOL",
+                   help="stop once a step changes the objective by less than TOL of its start "
+                        "(default 1e-4)")
+    _dynamics_options(p, ("full", "simplified"))
+    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
+                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
+                        "1e-6 of it)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="plot the objective per step and the response over speed before and after")
 
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")
     model_command("parameters", "the parameter names that --set accepts, with their values")
@@ -511,8 +600,63 @@ def _sweep(args) -> None:
             print(f"wrote {path}")
 
 
+def _sensitivity(args) -> None:
+    from ._sensitivity import sensitivity
+
+    system = _dynamic_system(args)
+    result = sensitivity(system, args.params, args.rpm, response=args.response, reduce=args.reduce,
+                         coupling=args.coupling, periods=args.periods, cutoff_hz=args.cutoff_hz,
+                         rtol=args.rtol, atol=args.rtol * 1e-6)
+    if args.json:
+        _emit({"model": args.model, **result.to_json()})
+        return
+    speeds = ", ".join(f"{r:g}" for r in result.rpm)
+    print(f"model: {args.model}, {args.response} ({args.reduce} over {speeds} rpm), "
+          f"{args.coupling} coupling: {result.value:.6e} [SI]")
+    width = max(map(len, result.names))
+    print(f"{'parameter':<{width}} {'value':>13} {'d/d(SI unit)':>14} {'d/d(name unit)':>15}")
+    for name in result.names:
+        print(f"{name:<{width}} {result.values[name]:>13.6g} {result.gradient[name]:>14.6e} "
+              f"{result.gradient_per_unit[name]:>15.6e}")
+
+
+def _optimise(args) -> None:
+    from ._optimise import display_scale, optimise
+
+    system = _dynamic_system(args)
+    bounds = dict(args.bounds)
+    if len(bounds) < len(args.bounds):
+        raise ModelError(f"--bounds given twice for one name: {[n for n, _ in args.bounds]}")
+    result = optimise(system, args.params, args.rpm, bounds=bounds, response=args.objective,
+                      reduce=args.reduce, steps=args.steps, learning_rate=args.learning_rate,
+                      tol=args.tol, coupling=args.coupling, periods=args.periods,
+                      cutoff_hz=args.cutoff_hz, rtol=args.rtol, atol=args.rtol * 1e-6)
+    if args.plot is not None:
+        result.figure(title=args.model).savefig(args.plot, dpi=150)
+    if args.json:
+        _emit({"model": args.model, **result.to_json(), **({"plot": str(args.plot)} if args.plot else {})})
+        return
+    scale, unit = display_scale(result.unit)
+    speeds = ", ".join(f"{r:g}" for r in result.rpm)
+    print(f"model: {args.model}, {args.reduce} {args.objective} over {speeds} rpm, {args.coupling} "
+          f"coupling ({unit or 'dimensionless'})")
+    width = max(12, *map(len, result.names))
+    print(f"{'step':>4} {'objective':>12}" + "".join(f" {n:>{width}}" for n in result.names))
+    for h in result.history:
+        print(f"{h['step']:>4} {scale * h['objective']:>12.6g}"
+              + "".join(f" {h['parameters'][n]:>{width}.6g}" for n in result.names))
+    change = (result.final - result.initial) / abs(result.initial) if result.initial else 0.0
+    print(f"initial {scale * result.initial:.6g} {unit}, final {scale * result.final:.6g} {unit} "
+          f"({100 * change:+.2f} %) at step {result.best_step}")
+    check = result.check
+    print(f"re-simulated with gearjax sweep: initial {scale * check['initial']:.6g} {unit}, final "
+          f"{scale * check['final']:.6g} {unit}: {'improved' if check['improved'] else 'NOT improved'}")
+    if args.plot is not None:
+        print(f"wrote {args.plot}")
+
+
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
-             "simulate": _simulate, "sweep": _sweep,
+             "simulate": _simulate, "sweep": _sweep, "sensitivity": _sensitivity, "optimise": _optimise,
              "parameters": _parameters, "case": _case}
 
 

@@ -1,0 +1,443 @@
+"""Identification from a measured dynamic transmission error: fit named parameters (the
+profile error's amplitude and phase, and optionally k0, damping, eccentricity, …) so that
+the steady-state DTE of the real engine (``_simulate.solve``, the same run as
+``gearjax simulate``) matches the data in the least-squares sense.
+
+Data are either a DTE time history at one speed or a DTE RMS / peak-to-peak per speed
+(``read_measurement`` documents the CSV). The residual of a history is taken about its
+mean: the mean DTE (static deflection, and the arbitrary zero of a measurement) is the
+least-squares offset, not fitted. The loss is the mean squared residual divided by the
+data's variance (history) or mean square (speeds), so 0 is a perfect fit and 1 is no
+better than a constant.
+
+The optimiser is Levenberg–Marquardt in the unconstrained coordinates z of ``_bounds.box``
+(each parameter stays inside its bounds by construction), from several deterministic
+starts. Each iteration needs the residuals r and their Jacobian J = ∂r/∂x, from one
+compiled ``jax.jacfwd`` of the solve (diffrax ``ForwardMode``, ``Settings(adjoint="forward")``),
+reused for every start and, at the optimum, for the uncertainty: the Gauss–Newton
+covariance cov = σ²(JᵀJ)⁻¹ with σ² = SSE/(N − p − c), c = 1 for the offset of a history.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._bounds import box
+from ._io import apply_overrides
+from ._simulate import _driving_speed, check_status, solve
+from ._study import check_speeds, study
+from ._sweep import statistics
+from ._validation import ModelError
+
+_SCALES = {"m": 1.0, "um": 1e-6}
+_HISTORY = {"time_s": "dte", "rpm": None}
+_STATISTICS = ("dte", "dte_rms", "dte_pp")
+_UNITS = (("_n_per_m2", "N/m^2"), ("_n_per_m", "N/m"), ("_um", "um"), ("_mm", "mm"), ("_deg", "deg"),
+          ("_mrad", "mrad"), ("_rpm", "rpm"), ("_gpa", "GPa"), ("_kg_m2", "kg m^2"), ("_kg", "kg"),
+          ("_nm", "N m"), ("_n_s_per_m", "N s/m"), ("_nm_per_rad", "N m/rad"))
+
+
+def unit(name: str) -> str:
+    """The unit of a parameter, read from its name's suffix ("1" when dimensionless)."""
+    return next((u for suffix, u in _UNITS if name.endswith(suffix)), "1")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Measured data in SI: a DTE history (``kind`` "dte": ``points`` times [s]) or a DTE
+    statistic per speed (``kind`` "dte_rms" or "dte_pp": ``points`` speeds [rpm]);
+    ``values`` [m]."""
+
+    kind: str
+    points: np.ndarray
+    values: np.ndarray
+    source: str = "<data>"
+
+
+def _fail(source, line, message):
+    raise ModelError(f"{source}: line {line}: {message}")
+
+
+def _column(name: str) -> tuple[str, float] | None:
+    """(quantity, SI per unit) of a recognised column name, else None."""
+    if name == "time_s":
+        return "time", 1.0
+    if name == "rpm":
+        return "rpm", 1.0
+    stem, _, suffix = name.rpartition("_")
+    if stem in _STATISTICS and suffix in _SCALES:
+        return stem, _SCALES[suffix]
+    return None
+
+
+def read_measurement(path, min_points: int = 4) -> Measurement:
+    """Measured DTE from a CSV file.
+
+    Format: optional leading comment lines starting with ``#`` (and blank lines), then a
+    header row naming each column with its unit, then one row of numbers per point:
+
+    - a time history at one speed: ``time_s,dte_m`` (or ``dte_um``): time [s] from an
+      instant at which the driving gear is at its reference angle (the engine's phase
+      convention: profile-error and eccentricity phases are measured from there), strictly
+      increasing; the DTE along the contact normal (any constant offset is ignored);
+    - a statistic per speed: ``rpm,dte_rms_m`` or ``rpm,dte_pp_m`` (or ``_um``): input-shaft
+      speed [rpm] > 0, strictly increasing; DTE RMS about the mean or peak-to-peak.
+
+    Columns may come in any order; other columns are ignored. At least ``min_points``
+    rows (and 4) are needed. Every problem raises ``ModelError`` naming the file, the line
+    and the column.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as err:
+        raise ModelError(f"{source}: cannot read the data file ({err.strerror})") from None
+    rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), start=1)
+            if row and any(cell.strip() for cell in row)]
+    while rows and rows[0][1][0].lstrip().startswith("#"):
+        rows.pop(0)
+    if not rows:
+        raise ModelError(f"{source}: no header row; expected e.g. time_s,dte_m or rpm,dte_rms_m")
+    line, header = rows[0]
+    header = [cell.strip() for cell in header]
+    expected = "expected a header naming each column with its unit, e.g. time_s,dte_m or rpm,dte_rms_m"
+    if all(_is_number(cell) for cell in header):
+        _fail(source, line, f"the units header is absent (the first row is numbers); {expected}")
+    columns = {}
+    for c, name in enumerate(header, start=1):
+        known = _column(name)
+        bare = name.rpartition("_")[0] if "_" in name else name
+        if known is None and (name in ("time", "speed") or name in _STATISTICS or bare in _STATISTICS
+                              or name.startswith("time_") or name.startswith("rpm")):
+            _fail(source, line, f"column {c} {name!r} has no recognised unit; valid names: time_s, "
+                                "rpm, dte_m, dte_um, dte_rms_m, dte_rms_um, dte_pp_m, dte_pp_um")
+        if known is not None:
+            if known[0] in (q for q, _, _ in columns.values()):
+                _fail(source, line, f"column {c} {name!r}: {known[0]} given twice")
+            columns[name] = (known[0], known[1], c - 1)
+    axis = [n for n, (q, _, _) in columns.items() if q in ("time", "rpm")]
+    dte = [n for n, (q, _, _) in columns.items() if q in _STATISTICS]
+    if len(axis) != 1:
+        _fail(source, line, "missing column time_s (a time history) or rpm (per speed)" if not axis
+              else "give either time_s (a time history) or rpm (per speed), not both")
+    quantity = columns[axis[0]][0]
+    wanted = (("dte_m", "dte_um") if quantity == "time"
+              else ("dte_rms_m", "dte_pp_m", "dte_rms_um", "dte_pp_um"))
+    if len(dte) != 1 or (columns[dte[0]][0] == "dte") != (quantity == "time"):
+        _fail(source, line, f"missing column: with {axis[0]} give exactly one of {', '.join(wanted)}"
+              f" (found {', '.join(dte) or 'none'})")
+    (xi, yi), y_scale = (columns[axis[0]][2], columns[dte[0]][2]), columns[dte[0]][1]
+    points, values = [], []
+    for n, row in rows[1:]:
+        if len(row) != len(header):
+            _fail(source, n, f"{len(row)} values, the header has {len(header)} columns")
+        pair = []
+        for c in (xi, yi):
+            cell = row[c].strip()
+            if not _is_number(cell):
+                _fail(source, n, f"column {c + 1} ({header[c]}): {cell!r} is not a number")
+            if not math.isfinite(float(cell)):
+                _fail(source, n, f"column {c + 1} ({header[c]}): {cell} is not finite")
+            pair.append(float(cell))
+        if quantity == "rpm" and pair[0] <= 0:
+            _fail(source, n, f"column {xi + 1} (rpm): {pair[0]:g}; valid range: > 0 rpm")
+        if points and pair[0] <= points[-1]:
+            _fail(source, n, f"column {xi + 1} ({header[xi]}): {pair[0]:g} does not exceed the previous "
+                             f"{points[-1]:g}; {'times' if quantity == 'time' else 'speeds'} must "
+                             "increase strictly (sorted, no duplicates)")
+        points.append(pair[0])
+        values.append(pair[1] * y_scale)
+    need = max(4, min_points)
+    if len(points) < need:
+        raise ModelError(f"{source}: {len(points)} data points; at least {need} are needed "
+                         "(max(4, 2·parameters + 1))")
+    return Measurement(columns[dte[0]][0], np.array(points), np.array(values), source)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------- the model at the data
+
+
+def periodic_weights(times, period: float, samples: int):
+    """Indices (N, 4) and weights (N, 4) of 4-point (cubic) Lagrange interpolation of a
+    periodic history sampled at j·period/samples, at ``times`` taken modulo ``period``.
+
+    Exact at the sample times; for a harmonic with 32 samples per period the error is
+    ~3e-5 of its amplitude (h⁴ f⁗ · 9/384)."""
+    h = period / samples
+    u = np.mod(np.asarray(times, float), period) / h
+    base = np.floor(u)
+    u -= base
+    index = (base.astype(int)[:, None] + np.arange(-1, 3)[None, :]) % samples
+    weights = np.stack([-u * (u - 1) * (u - 2) / 6, (u + 1) * (u - 1) * (u - 2) / 2,
+                        -(u + 1) * u * (u - 2) / 2, (u + 1) * u * (u - 1) / 6], axis=1)
+    return index, weights
+
+
+def _model(x, system, speeds, index, weights, names, settings, kind, run):
+    """The model's DTE at the data points [m] and the worst solver status."""
+    design = apply_overrides(system, dict(zip(names, x)))
+
+    def one(speed):
+        return solve(eqx.tree_at(lambda s: s.speed, design, speed), settings, run)
+
+    if kind == "dte":
+        out = one(speeds[0])
+        return jnp.sum(out["dte"][index] * weights, axis=1), out["status"]
+    stats = jax.vmap(lambda w: statistics(one(w)))(speeds)
+    return stats[f"{kind}_m"], jnp.max(stats["status"])
+
+
+@functools.partial(jax.jit, static_argnames=("names", "settings", "kind", "run"))
+def _model_and_jacobian(x, system, speeds, index, weights, names, settings, kind, run):
+    """(model at the data [m], ∂model/∂x [m per unit of each name], status): forward mode."""
+    def f(x):
+        y, status = _model(x, system, speeds, index, weights, names, settings, kind, run)
+        return y, (y, status)
+
+    jacobian, (y, status) = jax.jacfwd(f, has_aux=True)(x)
+    return y, jacobian, status
+
+
+# --------------------------------------------------------------------------- the fit
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Estimates and their 1σ uncertainty [unit of each name], the final normalised loss,
+    every start's outcome, the data and the fitted model at the data points [m]."""
+
+    names: tuple[str, ...]
+    estimates: np.ndarray
+    uncertainty: np.ndarray
+    covariance: np.ndarray
+    loss: float
+    starts: list
+    measurement: Measurement
+    fitted: np.ndarray
+    rpm: np.ndarray
+
+    def to_json(self) -> dict:
+        return {
+            "estimates": dict(zip(self.names, map(float, self.estimates))),
+            "uncertainty": dict(zip(self.names, map(float, self.uncertainty))),
+            "loss": self.loss,
+            "starts": self.starts,
+            "units": {name: unit(name) for name in self.names},
+            "data": {"file": self.measurement.source, "kind": self.measurement.kind,
+                     "points": len(self.measurement.points), "rpm": self.rpm.tolist()},
+        }
+
+    def figure(self, title: str | None = None):
+        """Measured vs fitted DTE (and the residual), a matplotlib Figure."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        data = self.measurement
+        fig = Figure(figsize=(10.0, 6.5), layout="constrained")
+        FigureCanvasAgg(fig)
+        top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
+        history = data.kind == "dte"
+        x = 1e3 * data.points if history else data.points
+        measured, fitted = 1e6 * data.values, 1e6 * self.fitted
+        if history:  # the offset is not fitted: show both about their means
+            measured, fitted = measured - measured.mean(), fitted - fitted.mean()
+        top.plot(x, measured, ".", ms=3, color="0.4", label="measured")
+        top.plot(x, fitted, "-", lw=1.2, color="tab:red", label="fitted")
+        label = {"dte": "DTE about its mean", "dte_rms": "DTE RMS", "dte_pp": "DTE peak-to-peak"}[data.kind]
+        top.set(ylabel=f"{label} [µm]", title="measured vs fitted")
+        top.legend(fontsize="small")
+        bottom.plot(x, measured - fitted, ".", ms=3, color="tab:blue")
+        bottom.set(xlabel="time [ms]" if history else "input speed [rpm]", ylabel="residual [µm]")
+        text = ", ".join(f"{n} = {v:.4g} ± {s:.2g} {unit(n)}"
+                         for n, v, s in zip(self.names, self.estimates, self.uncertainty))
+        fig.suptitle((f"{title}: " if title else "") + text, fontsize="small")
+        for ax in (top, bottom):
+            ax.grid(True, alpha=0.3)
+        return fig
+
+
+def _free_angle_scale(names, b):
+    """Unbounded angles move one radian per unit of z (the default scale, |start| or 1°,
+    would make z of a phase depend on where it starts)."""
+    scale = np.array([math.degrees(1.0) if n.endswith("_deg") and not np.isfinite(lo) and not np.isfinite(hi)
+                      else s for n, lo, hi, s in zip(names, b.lo, b.hi, b.scale)])
+    return dataclasses.replace(b, scale=scale)
+
+
+def starting_points(names, nominal, bounds, count: int) -> np.ndarray:
+    """``count`` deterministic starts [name units]: the first is the model's value; the
+    others step ±0.7, ±1.4, … in z around it (a factor of 2 for a parameter bounded on one
+    side), alternating in sign from parameter to parameter; phases are spread evenly over
+    0–360° instead."""
+    b = _free_angle_scale(names, box(names, nominal, bounds))
+    z0 = b.to_z(b.start)
+    starts = []
+    for k in range(count):
+        step = 0.7 * ((k + 1) // 2) * (1 if k % 2 else -1)
+        z = np.array([z0[j] + step * (-1) ** j for j in range(len(names))])
+        x = np.array(b.to_x(z))
+        for j, name in enumerate(names):
+            if name.endswith("phase_deg"):
+                x[j] = (b.start[j] + 360.0 * k / count) % 360.0
+        starts.append(x)
+    return np.array(starts)
+
+
+def _wrap_phases(names, x, bounds):
+    """Unbounded phases reported in [0°, 360°)."""
+    bounds = bounds or {}
+    return np.array([v % 360.0 if n.endswith("phase_deg") and n not in bounds else v
+                     for n, v in zip(names, x)])
+
+
+def _residuals(y, measurement):
+    r = y - measurement.values
+    return r - r.mean() if measurement.kind == "dte" else r
+
+
+def _levenberg_marquardt(evaluate, x_start, names, bounds, steps: int):
+    """Minimise SSE(x(z)) from ``x_start``; ``evaluate(x)`` → (residuals, ∂r/∂x, model) or
+    None when the solve fails. Returns (x, sse, evaluate(x), iterations), None if the start
+    fails.
+
+    Steps are capped at 1 in z (a factor e of a one-sided parameter, 57° of a phase): an
+    amplitude whose phase starts far off would otherwise jump towards 0, where its phase
+    has no gradient. Converged when the Gauss–Newton model predicts a decrease below 1e-6
+    of the SSE, or below 1e-4 once a step fails to decrease it (the adaptive solve makes
+    the SSE noisy at ~1e-5)."""
+    b = _free_angle_scale(names, box(names, x_start, bounds))
+    to_x = jax.jit(b.to_x)
+    slope = jax.jit(jax.jacfwd(b.to_x))
+    z = b.to_z(b.start)
+    x = np.asarray(to_x(z))
+    best = evaluate(x)
+    if best is None:
+        return None
+    sse, damping, iterations = float(best[0] @ best[0]), 1e-2, 0
+    while iterations < steps:
+        iterations += 1
+        r, jac = best[:2]
+        jz = jac @ np.asarray(slope(z))
+        g, h = jz.T @ r, jz.T @ jz
+        scaled = h + damping * np.diag(np.maximum(np.diag(h), 1e-12 * np.max(np.diag(h))))
+        dz = -np.linalg.lstsq(scaled, g, rcond=None)[0]
+        dz *= min(1.0, 1.0 / max(np.max(np.abs(dz)), 1e-300))
+        predicted = -(g @ dz) - 0.5 * dz @ h @ dz
+        if predicted < 1e-6 * sse:
+            break
+        trial = np.asarray(to_x(z + dz))
+        result = evaluate(trial)
+        if result is not None and float(result[0] @ result[0]) < sse:
+            z, x, best = z + dz, trial, result
+            sse, damping = float(result[0] @ result[0]), damping / 3
+        elif predicted < 1e-4 * sse or damping > 1e8:
+            break
+        else:
+            damping *= 10
+    return x, sse, best, iterations
+
+
+def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | None = None,
+        starts: int = 4, steps: int = 30, coupling: str = "full", **options) -> FitResult:
+    """Fit ``names`` (continuous parameters, in the unit of each name) to ``measurement``.
+
+    **Arguments**
+    - ``measurement``: from ``read_measurement`` (or a ``Measurement``).
+    - ``rpm``: the speed of a time history (default: the model's); per-speed data carry
+      their own speeds.
+    - ``bounds``: {name: (lo, hi)} replacing ``_bounds.default_bounds``.
+    - ``starts``: deterministic starting points (``starting_points``); the best is kept.
+    - ``steps``: Levenberg–Marquardt iterations per start, at most.
+    - ``coupling`` and further keywords go to ``Settings`` (``cutoff_hz``, ``rtol``, …).
+
+    Raises ``ModelError`` for bad input before anything is compiled and
+    ``IntegrationError`` if the solve fails at a start or at the optimum.
+    """
+    names = tuple(names)
+    if any(n.startswith("system.speed") for n in names):
+        raise ModelError("system.speed_rpm cannot be fitted: the speed is the data's (--rpm for a history)")
+    if not isinstance(starts, int) or starts < 1:
+        raise ModelError(f"starts = {starts!r}; valid range: integer >= 1")
+    if not isinstance(steps, int) or steps < 1:
+        raise ModelError(f"steps = {steps!r}; valid range: integer >= 1")
+    history = measurement.kind == "dte"
+    if history:
+        speeds = check_speeds(float(system.speed) * 30 / np.pi if rpm is None else rpm)
+        if len(speeds) != 1:
+            raise ModelError(f"rpm = {speeds.tolist()}; a time history is at one speed")
+    elif rpm is not None:
+        raise ModelError(f"{measurement.source}: rpm applies to a time history; per-speed data "
+                         "carry their own speeds")
+    else:
+        speeds = check_speeds(measurement.points)
+    p = len(names)
+    offset = 1 if history else 0
+    need = max(4, 2 * p + 1)
+    if len(measurement.points) < need:
+        raise ModelError(f"{measurement.source}: {len(measurement.points)} data points for {p} "
+                         f"parameters; at least max(4, 2·{p} + 1) = {need} are needed")
+    s = study(system, names, speeds, coupling=coupling, adjoint="forward", **options)
+    nominal = s.nominal()
+    # Checks the bounds' names and values before compiling.
+    box(names, nominal, bounds)
+    if history:
+        at_speed = eqx.tree_at(lambda q: q.speed, s.system, jnp.asarray(speeds[0] * np.pi / 30))
+        window = s.run.revolutions * 2 * np.pi / float(_driving_speed(at_speed))
+        index, weights = periodic_weights(measurement.points, window, s.run.samples)
+    else:
+        index, weights = np.zeros((1, 4), int), np.zeros((1, 4))
+    arguments = dict(system=s.system, speeds=jnp.asarray(speeds * np.pi / 30), index=jnp.asarray(index),
+                     weights=jnp.asarray(weights), names=names, settings=s.settings,
+                     kind=measurement.kind, run=s.run)
+
+    def evaluate(x):
+        y, jac, status = jax.device_get(_model_and_jacobian(jnp.asarray(x, float), **arguments))
+        if int(status) != 0:
+            return None
+        return _residuals(y, measurement), (jac - jac.mean(axis=0)) if history else jac, y
+
+    scale = float(np.mean(_residuals(np.zeros_like(measurement.values), measurement) ** 2))
+    scale = scale if scale > 0 else 1.0
+    n = len(measurement.points)
+    outcomes, best = [], None
+    for x0 in starting_points(names, nominal, bounds, starts):
+        result = _levenberg_marquardt(evaluate, x0, names, bounds, steps)
+        if result is None:
+            check_status(1, 0, f"the start {dict(zip(names, x0.tolist()))}")
+        x, sse, _, iterations = result
+        x = _wrap_phases(names, x, bounds)
+        outcomes.append({"start": dict(zip(names, map(float, x0))),
+                         "estimate": dict(zip(names, map(float, x))),
+                         "loss": sse / n / scale, "iterations": iterations})
+        if best is None or sse < best[1]:
+            best = result
+    x, sse, (_, jac, fitted), _ = best
+    x = _wrap_phases(names, x, bounds)
+    dof = n - p - offset
+    sigma2 = sse / dof
+    try:
+        covariance = sigma2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        raise ModelError(f"the parameters {list(names)} are not identifiable from {measurement.source}: "
+                         "the Jacobian of the residuals is singular at the optimum") from None
+    return FitResult(names, x, np.sqrt(np.diag(covariance)), covariance, sse / n / scale, outcomes,
+                     measurement, fitted, speeds)
+
