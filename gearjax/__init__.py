@@ -39,10 +39,16 @@ from ._model import Disk as Disk
 from ._model import GearPair as GearPair
 from ._model import Shaft as Shaft
 from ._model import System as System
+from ._optimise import OptimisationResult as OptimisationResult  # noqa: E402
+from ._optimise import optimise as optimise
+from ._sensitivity import Sensitivity as Sensitivity  # noqa: E402
+from ._sensitivity import sensitivity as sensitivity
 from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402
 from ._simulate import Response as Response  # noqa: E402
 from ._simulate import Settings as Settings
 from ._simulate import simulate as simulate
+from ._study import Study as Study  # noqa: E402
+from ._study import study as study
 from ._sweep import SweepResult as SweepResult
 from ._sweep import run_designs as run_designs
 from ._sweep import sweep as sweep
@@ -66,6 +72,7 @@ from ._io import load_model as load_model
 from ._io import model_from_toml as model_from_toml
 from ._io import model_to_toml as model_to_toml
 from ._io import override as override
+from ._io import parameter as parameter
 from ._io import parameter_getter as parameter_getter
 from ._io import valid_parameter_names as valid_parameter_names
 from ._io import without_mesh as without_mesh

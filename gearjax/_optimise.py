@@ -28,7 +28,7 @@ from ._io import apply_overrides, parameter
 from ._simulate import check_status
 from ._study import RESPONSES, _reduce, check_names, check_speeds, study
 from ._sweep import SweepResult, sweep
-from ._validation import ModelError
+from ._validation import IntegrationError, ModelError
 
 
 def response_unit(response: str) -> str:
@@ -101,6 +101,7 @@ class OptimisationResult:
         axes[0].plot([self.best_step], [scale * self.final], "*", ms=12, color="tab:red", label="best")
         label = f"{self.reduce} {self.response}" + (f" [{unit}]" if unit else "")
         axes[0].set(xlabel="optimisation step", ylabel=label, title="objective")
+        axes[0].xaxis.get_major_locator().set_params(integer=True)
         axes[0].legend(fontsize="small")
         if self.before is not None:
             for result, name in ((self.before, "initial design"), (self.after, "optimised design")):
@@ -131,7 +132,7 @@ def minimise(value_and_grad, z0, *, steps: int, learning_rate: float, tol: float
 
     Runs at most ``steps`` updates and stops early once the objective changes by less
     than ``tol`` relative to the start. Returns the (z, value) of every step; raises
-    ``IntegrationError`` at the first failed solve.
+    ``IntegrationError`` at the first failed solve or non-finite gradient.
     """
     optimiser = optax.adam(learning_rate)
     z = jnp.asarray(z0, float)
@@ -140,6 +141,8 @@ def minimise(value_and_grad, z0, *, steps: int, learning_rate: float, tol: float
     for step in range(steps + 1):
         (value, status), grad = jax.device_get(value_and_grad(z))
         check_status(status, 0, f"optimisation step {step}")
+        if not np.all(np.isfinite(grad)):
+            raise IntegrationError(f"optimisation step {step}: the gradient is not finite ({grad.tolist()})")
         value = float(value)
         visited.append((np.asarray(z), value))
         _progress(step, value, progress)
@@ -170,9 +173,10 @@ def optimise(system, names, rpm=None, *, bounds: dict | None = None, response: s
       a start on or outside its bounds is moved inside (``_bounds.box``).
     - ``response``: a ``_study.RESPONSES`` name (default the DTE RMS);
       ``reduce``: "mean", "max" or "rms" over the speeds.
-    - ``steps``: adam updates at most; ``learning_rate``: in z, about the fraction of a
-      bounded interval's logit (or of a one-sided parameter's log) moved per step;
-      ``tol``: stop once a step changes the objective by less than this, relative.
+    - ``steps``: adam updates at most; ``learning_rate``: adam's step in z (a bounded
+      parameter's logit, a one-sided one's log, a free one in units of its start), i.e.
+      about how far each parameter moves per step; ``tol``: stop once a step changes the
+      objective by less than this fraction of its start.
     - ``check``: re-simulate the start and the best design with ``gearjax.sweep``.
     - ``coupling`` and further keywords go to ``Settings`` (``cutoff_hz``, ``rtol``, …).
 

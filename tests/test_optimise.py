@@ -55,6 +55,12 @@ def test_a_failed_solve_at_any_step_raises():
     with pytest.raises(IntegrationError, match="optimisation step 2"):
         minimise(failing, np.zeros(1), steps=10, learning_rate=0.1, tol=0.0)
 
+    def nan_gradient(z):
+        return (1.0, 0), jnp.full_like(z, jnp.nan)
+
+    with pytest.raises(IntegrationError, match="step 0: the gradient is not finite"):
+        minimise(nan_gradient, np.zeros(1), steps=10, learning_rate=0.1, tol=0.0)
+
 
 @pytest.mark.parametrize("kwargs, needle", [
     ({"bounds": {HELIX: (30.0, 15.0)}}, "LO < HI"),
