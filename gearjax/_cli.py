@@ -280,6 +280,28 @@ def _parser() -> _Parser:
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
                    help="plot the objective per step and the response over speed before and after")
 
+    p = model_command("fit", "identify parameters (profile error, k0, damping, eccentricity, ...) "
+                      "from a measured DTE by least squares through the time integration")
+    p.add_argument("--data", type=Path, required=True, metavar="FILE.csv",
+                   help="measured DTE: time_s,dte_m (a history at --rpm) or rpm,dte_rms_m | "
+                        "rpm,dte_pp_m (per speed); README: Identification from measured DTE")
+    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
+                   help="the parameters to fit, as for --set (`gearjax parameters MODEL`)")
+    p.add_argument("--rpm", type=_positive_speed,
+                   help="input-shaft speed of a time history [rpm] (default: the model's)")
+    p.add_argument("--bounds", type=_bounds, action="append", default=[], metavar="NAME=LO:HI",
+                   help="bounds of a parameter in the unit of its name, either side may be empty "
+                        "(repeatable; default: >= 0 for sizes, free angles, 0:1 damping ratios)")
+    p.add_argument("--starts", type=_modes, default=4,
+                   help="starting points, spread around the model's values (default 4)")
+    p.add_argument("--steps", type=_modes, default=30,
+                   help="Levenberg-Marquardt iterations per start at most (default 30)")
+    _dynamics_options(p, ("full", "simplified"))
+    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
+                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
+                        "1e-6 of it)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot measured vs fitted")
+
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")
     model_command("parameters", "the parameter names that --set accepts, with their values")
 
@@ -655,9 +677,38 @@ def _optimise(args) -> None:
         print(f"wrote {args.plot}")
 
 
+def _fit(args) -> None:
+    from ._fit import fit, read_measurement, unit
+
+    bounds = dict(args.bounds)
+    if len(bounds) < len(args.bounds):
+        raise ModelError(f"--bounds given twice for one name: {[n for n, _ in args.bounds]}")
+    data = read_measurement(args.data, min_points=2 * len(args.params) + 1)
+    system = _dynamic_system(args)
+    result = fit(system, data, args.params, rpm=args.rpm, bounds=bounds, starts=args.starts,
+                 steps=args.steps, coupling=args.coupling, periods=args.periods,
+                 cutoff_hz=args.cutoff_hz, rtol=args.rtol, atol=args.rtol * 1e-6)
+    if args.plot is not None:
+        result.figure(title=args.model).savefig(args.plot, dpi=150)
+    if args.json:
+        _emit({"model": args.model, **result.to_json(), **({"plot": str(args.plot)} if args.plot else {})})
+        return
+    speeds = ", ".join(f"{r:g}" for r in result.rpm)
+    print(f"model: {args.model}, {len(data.points)} points of {data.kind} from {args.data} at {speeds} rpm, "
+          f"{args.coupling} coupling")
+    width = max(9, *map(len, result.names))
+    print(f"{'parameter':<{width}} {'estimate':>13} {'1 sigma':>11}  unit")
+    for name, value, sigma in zip(result.names, result.estimates, result.uncertainty):
+        print(f"{name:<{width}} {value:>13.6g} {sigma:>11.3g}  {unit(name)}")
+    print(f"loss (mean squared residual / data {'variance' if data.kind == 'dte' else 'mean square'}) "
+          f"{result.loss:.4g}; starts: " + ", ".join(f"{s['loss']:.3g}" for s in result.starts))
+    if args.plot is not None:
+        print(f"wrote {args.plot}")
+
+
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
              "simulate": _simulate, "sweep": _sweep, "sensitivity": _sensitivity, "optimise": _optimise,
-             "parameters": _parameters, "case": _case}
+             "fit": _fit, "parameters": _parameters, "case": _case}
 
 
 def main(argv: list[str] | None = None) -> int:
