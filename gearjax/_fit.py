@@ -285,8 +285,8 @@ def _free_angle_scale(names, b):
 def starting_points(names, nominal, bounds, count: int) -> np.ndarray:
     """``count`` deterministic starts [name units]: the first is the model's value; the
     others step ±0.7, ±1.4, … in z around it (a factor of 2 for a parameter bounded on one
-    side), alternating in sign from parameter to parameter; phases are spread evenly over
-    0–360° instead."""
+    side), alternating in sign from parameter to parameter; phases without bounds are
+    spread evenly over 0–360° instead."""
     b = _free_angle_scale(names, box(names, nominal, bounds))
     z0 = b.to_z(b.start)
     starts = []
@@ -295,7 +295,7 @@ def starting_points(names, nominal, bounds, count: int) -> np.ndarray:
         z = np.array([z0[j] + step * (-1) ** j for j in range(len(names))])
         x = np.array(b.to_x(z))
         for j, name in enumerate(names):
-            if name.endswith("phase_deg"):
+            if name.endswith("phase_deg") and name not in (bounds or {}):
                 x[j] = (b.start[j] + 360.0 * k / count) % 360.0
         starts.append(x)
     return np.array(starts)

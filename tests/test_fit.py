@@ -106,6 +106,8 @@ def test_starting_points():
     assert len({tuple(s) for s in starts}) == 4
     assert np.all(starts[:, 0] > 0) and np.all((starts[:, 2] > 0.005) & (starts[:, 2] < 0.2))
     np.testing.assert_allclose(starts[1:3, 0], [10.0 * np.exp(0.7), 10.0 * np.exp(-0.7)])
+    bounded = starting_points(names[:2], np.array([10.0, 30.0]), {names[1]: (0.0, 90.0)}, 4)
+    assert np.all((bounded[:, 1] > 0) & (bounded[:, 1] < 90)) and len(set(bounded[:, 1])) == 4
 
 
 def test_fit_recovers_profile_error_through_cli(tmp_path, capsys):
