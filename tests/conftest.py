@@ -5,3 +5,16 @@ import os
 # jax's CPU eigh calls OpenBLAS, whose spinning threads thrash on a small shared
 # machine (4-30x slower campbell/eigh runs on 2 cores); one thread is faster there.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+# One compilation cache for the session, shared by both test workers, the notebook
+# kernels and the CLI subprocesses, which compile many of the same solves. It starts
+# empty in every run, so no result depends on an earlier one.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    _cache = tempfile.mkdtemp(prefix="gearjax-test-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
