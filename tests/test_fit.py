@@ -145,3 +145,17 @@ def test_fit_recovers_profile_error_through_cli(tmp_path, capsys):
         assert start["estimate"]["pair.profile_error_phase_deg"] == pytest.approx(phase, abs=0.05)
     assert result["units"] == {"pair.profile_error_um": "um", "pair.profile_error_phase_deg": "deg"}
     assert plot.stat().st_size > 10_000
+
+
+def test_fit_recovers_profile_error_from_rms_per_speed(tmp_path):
+    """Per-speed data (DTE RMS at 4 speeds, written by ``gj.sweep`` — the vmapped sweep path,
+    not the fit's own solve — as ``rpm,dte_rms_um``) give back the amplitude that made them."""
+    system = gj.apply_overrides(gj.load_model("yu2017"), {"gear.driving.eccentricity_um": 0.0,
+                                                          "pair.profile_error_phase_deg": 40.0})
+    rpm = np.array([300.0, 400.0, 500.0, 600.0])
+    truth = gj.apply_overrides(system, {"pair.profile_error_um": 7.0})
+    rms = gj.sweep(truth, rpm, cutoff_hz=1500.0).stats["dte_rms_m"]
+    path = write(tmp_path, "rpm,dte_rms_um\n" + "".join(f"{r:g},{v * 1e6:.9f}\n" for r, v in zip(rpm, rms)))
+    result = gj.fit(system, read_measurement(path), ["pair.profile_error_um"], starts=1, cutoff_hz=1500.0)
+    assert result.estimates[0] == pytest.approx(7.0, rel=1e-4)
+    assert result.loss < 1e-8
