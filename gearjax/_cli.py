@@ -98,13 +98,6 @@ def _plot_path(text: str) -> Path:
     return path
 
 
-def _positive_speed(text: str) -> float:
-    value = _number(text, "; valid range: > 0 rpm")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: > 0 rpm")
-    return value
-
-
 def _positive_range(text: str) -> tuple[float, float, int]:
     start, stop, count = _speed_range(text)
     if start <= 0:
@@ -113,18 +106,27 @@ def _positive_range(text: str) -> tuple[float, float, int]:
     return start, stop, count
 
 
-def _positive_hz(text: str) -> float:
-    value = _number(text, "; valid range: > 0 Hz")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: > 0 Hz")
-    return value
-
-
 def _tolerance(text: str) -> float:
     value = _number(text, "; valid range: 0 < TOL < 1")
     if not 0 < value < 1:
         raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: 0 < TOL < 1")
     return value
+
+
+def _positive(unit: str = ""):
+    """An argparse type for a finite number > 0 (in ``unit``)."""
+    valid = f"; valid range: > 0{' ' + unit if unit else ''}"
+
+    def parse(text: str) -> float:
+        value = _number(text, valid)
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"{text} is out of range{valid}")
+        return value
+
+    return parse
+
+
+_positive_speed, _positive_hz, _positive_number = _positive("rpm"), _positive("Hz"), _positive()
 
 
 def _speed_band(text: str) -> list[float]:
@@ -141,13 +143,6 @@ def _name_list(text: str) -> list[str]:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of parameter names "
                                          "(`gearjax parameters MODEL` lists them)")
     return names
-
-
-def _positive_number(text: str) -> float:
-    value = _number(text, "; valid range: > 0")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: > 0")
-    return value
 
 
 def _bounds(text: str) -> tuple[str, tuple[float, float]]:
@@ -642,13 +637,18 @@ def _sensitivity(args) -> None:
               f"{result.gradient_per_unit[name]:>15.6e}")
 
 
+def _bounds_given(args) -> dict:
+    bounds = dict(args.bounds)
+    if len(bounds) < len(args.bounds):
+        raise ModelError(f"--bounds given twice for one name: {[n for n, _ in args.bounds]}")
+    return bounds
+
+
 def _optimise(args) -> None:
     from ._optimise import display_scale, optimise
 
     system = _dynamic_system(args)
-    bounds = dict(args.bounds)
-    if len(bounds) < len(args.bounds):
-        raise ModelError(f"--bounds given twice for one name: {[n for n, _ in args.bounds]}")
+    bounds = _bounds_given(args)
     result = optimise(system, args.params, args.rpm, bounds=bounds, response=args.objective,
                       reduce=args.reduce, steps=args.steps, learning_rate=args.learning_rate,
                       tol=args.tol, coupling=args.coupling, periods=args.periods,
@@ -680,9 +680,7 @@ def _optimise(args) -> None:
 def _fit(args) -> None:
     from ._fit import fit, read_measurement, unit
 
-    bounds = dict(args.bounds)
-    if len(bounds) < len(args.bounds):
-        raise ModelError(f"--bounds given twice for one name: {[n for n, _ in args.bounds]}")
+    bounds = _bounds_given(args)
     data = read_measurement(args.data, min_points=2 * len(args.params) + 1)
     system = _dynamic_system(args)
     result = fit(system, data, args.params, rpm=args.rpm, bounds=bounds, starts=args.starts,

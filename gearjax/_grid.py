@@ -36,7 +36,7 @@ import numpy as np
 from ._io import apply_overrides, model_to_toml, parameter
 from ._simulate import Plan, Settings, plan, solve
 from ._study import check_speeds
-from ._sweep import statistics
+from ._sweep import progress_bar, statistics
 from ._validation import IntegrationError, ModelError
 
 FORMAT = "gearjax-grid-1"
@@ -148,16 +148,6 @@ def _design_values(grid, cont_index, flat_designs) -> np.ndarray:
     index = np.unravel_index(flat_designs, tuple(len(a.values) for a in grid))
     columns = [grid[i].values[index[i]] for i in cont_index]
     return np.stack(columns, axis=-1) if columns else np.zeros((len(flat_designs), 0))
-
-
-def _progress(done, total, enabled):
-    if enabled:
-        width = 30
-        filled = int(width * done / total)
-        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _say(message):
@@ -412,7 +402,7 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
                 store.save(i, stats)
         pieces.append(stats)
         done += len(part)
-        _progress(done, total, progress)
+        progress_bar(done, total, progress, "runs")
     flat = _unflatten(np.concatenate([part for _, part in parts]), pieces, len(rpm))
     stats, status = _assemble(grid, rpm, coupling, flat)
     meta = {"groups": len(groups), "modes": [g.run.n_keep for g in groups],

@@ -112,11 +112,12 @@ class SweepResult:
         return out
 
 
-def _progress(done, total, enabled):
+def progress_bar(done, total, enabled, what="speeds"):
+    """A progress bar on stderr: ``done`` of ``total`` ``what``."""
     if enabled:
         width = 30
         filled = int(width * done / total)
-        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} speeds")
+        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {what}")
         if done == total:
             sys.stderr.write("\n")
         sys.stderr.flush()
@@ -131,7 +132,7 @@ def _run(system, speeds, settings, chunk, progress):
         padded = np.concatenate([part, np.repeat(part[-1:], pad)])
         stats = jax.device_get(_batched_jit(system, jnp.asarray(padded), settings, run))
         pieces.append({k: np.asarray(v)[: len(part)] for k, v in stats.items()})
-        _progress(min(start + chunk, len(speeds)), len(speeds), progress)
+        progress_bar(min(start + chunk, len(speeds)), len(speeds), progress)
     stats = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
     check_status(stats["status"], stats["steps"], f"{settings.coupling} coupling")
     return stats, run
