@@ -637,6 +637,15 @@ def _sensitivity(args) -> None:
               f"{result.gradient_per_unit[name]:>15.6e}")
 
 
+def _figure_and_json(args, result) -> bool:
+    """Write ``--plot`` and print ``--json`` of a fit or optimisation; True if JSON was printed."""
+    if args.plot is not None:
+        result.figure(title=args.model).savefig(args.plot, dpi=150)
+    if args.json:
+        _emit({"model": args.model, **result.to_json(), **({"plot": str(args.plot)} if args.plot else {})})
+    return args.json
+
+
 def _bounds_given(args) -> dict:
     bounds = dict(args.bounds)
     if len(bounds) < len(args.bounds):
@@ -653,10 +662,7 @@ def _optimise(args) -> None:
                       reduce=args.reduce, steps=args.steps, learning_rate=args.learning_rate,
                       tol=args.tol, coupling=args.coupling, periods=args.periods,
                       cutoff_hz=args.cutoff_hz, rtol=args.rtol, atol=args.rtol * 1e-6)
-    if args.plot is not None:
-        result.figure(title=args.model).savefig(args.plot, dpi=150)
-    if args.json:
-        _emit({"model": args.model, **result.to_json(), **({"plot": str(args.plot)} if args.plot else {})})
+    if _figure_and_json(args, result):
         return
     scale, unit = display_scale(result.unit)
     speeds = ", ".join(f"{r:g}" for r in result.rpm)
@@ -686,10 +692,7 @@ def _fit(args) -> None:
     result = fit(system, data, args.params, rpm=args.rpm, bounds=bounds, starts=args.starts,
                  steps=args.steps, coupling=args.coupling, periods=args.periods,
                  cutoff_hz=args.cutoff_hz, rtol=args.rtol, atol=args.rtol * 1e-6)
-    if args.plot is not None:
-        result.figure(title=args.model).savefig(args.plot, dpi=150)
-    if args.json:
-        _emit({"model": args.model, **result.to_json(), **({"plot": str(args.plot)} if args.plot else {})})
+    if _figure_and_json(args, result):
         return
     speeds = ", ".join(f"{r:g}" for r in result.rpm)
     print(f"model: {args.model}, {len(data.points)} points of {data.kind} from {args.data} at {speeds} rpm, "
