@@ -174,14 +174,28 @@ def _dynamics_options(p, couplings) -> None:
                         "(default: twice the highest mesh frequency, at least 2000 Hz)")
 
 
-def _response_options(p) -> None:
+def _response_options(p, flag: str = "--response") -> None:
     from ._study import REDUCTIONS, RESPONSES
 
-    p.add_argument("--response", choices=list(RESPONSES), default="dte_rms",
+    p.add_argument(flag, choices=list(RESPONSES), default="dte_rms",
                    help="per-speed response (default dte_rms: DTE RMS [m]; LOA/OLOA of the driving "
                         "gear; gamma_* by Eq. 31)")
     p.add_argument("--reduce", choices=REDUCTIONS, default="mean",
                    help="over the speeds: mean (default), max or rms")
+
+
+def _design_options(p, what: str, bounds: bool = False) -> None:
+    """--params (and --bounds), the dynamics options and --rtol of sensitivity, optimise, fit."""
+    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
+                   help=f"{what}, as for --set (`gearjax parameters MODEL`)")
+    if bounds:
+        p.add_argument("--bounds", type=_bounds, action="append", default=[], metavar="NAME=LO:HI",
+                       help="bounds of a parameter in the unit of its name, either side may be empty "
+                            "(repeatable; default: >= 0 for sizes, signed angles, 0:1 damping ratios)")
+    _dynamics_options(p, ("full", "simplified"))
+    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
+                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
+                        "1e-6 of it); tighter for comparisons with finite differences")
 
 
 def _parser() -> _Parser:
@@ -239,39 +253,21 @@ def _parser() -> _Parser:
                       "(reverse-mode autodiff through the time integration)")
     p.add_argument("--rpm", type=_speed_band, required=True, metavar="R|START:STOP:COUNT",
                    help="input-shaft speed [rpm], or a band of COUNT speeds")
-    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
-                   help="parameter names, as for --set (`gearjax parameters MODEL`)")
+    _design_options(p, "parameter names")
     _response_options(p)
-    _dynamics_options(p, ("full", "simplified"))
-    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
-                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
-                        "1e-6 of it); tighter for comparisons with finite differences")
-
-    from ._study import REDUCTIONS, RESPONSES
 
     p = model_command("optimise", "minimise a steady-state response over a speed band by changing "
                       "parameters within bounds (adam on gradients through the time integration)")
     p.add_argument("--rpm", type=_speed_band, required=True, metavar="START:STOP:COUNT",
                    help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced (or one speed R)")
-    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
-                   help="the design parameters, as for --set (`gearjax parameters MODEL`)")
-    p.add_argument("--bounds", type=_bounds, action="append", default=[], metavar="NAME=LO:HI",
-                   help="bounds of a parameter in the unit of its name, either side may be empty "
-                        "(repeatable; default: >= 0 for sizes, signed angles, 0:1 damping ratios)")
-    p.add_argument("--objective", choices=list(RESPONSES), default="dte_rms",
-                   help="per-speed response to minimise (default dte_rms: DTE RMS [m])")
-    p.add_argument("--reduce", choices=REDUCTIONS, default="mean",
-                   help="over the speeds: mean (default), max or rms")
+    _design_options(p, "the design parameters", bounds=True)
+    _response_options(p, "--objective")
     p.add_argument("--steps", type=_modes, default=25, help="optimiser steps at most (default 25)")
     p.add_argument("--learning-rate", type=_positive_number, default=0.2, metavar="LR",
                    help="adam's step in the unconstrained parameters (default 0.2)")
     p.add_argument("--tol", type=_tolerance, default=1e-4, metavar="TOL",
                    help="stop once a step changes the objective by less than TOL of its start "
                         "(default 1e-4)")
-    _dynamics_options(p, ("full", "simplified"))
-    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
-                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
-                        "1e-6 of it)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
                    help="plot the objective per step and the response over speed before and after")
 
@@ -280,21 +276,13 @@ def _parser() -> _Parser:
     p.add_argument("--data", type=Path, required=True, metavar="FILE.csv",
                    help="measured DTE: time_s,dte_m (a history at --rpm) or rpm,dte_rms_m | "
                         "rpm,dte_pp_m (per speed); README: Identification from measured DTE")
-    p.add_argument("--params", type=_name_list, required=True, metavar="A,B,...",
-                   help="the parameters to fit, as for --set (`gearjax parameters MODEL`)")
+    _design_options(p, "the parameters to fit", bounds=True)
     p.add_argument("--rpm", type=_positive_speed,
                    help="input-shaft speed of a time history [rpm] (default: the model's)")
-    p.add_argument("--bounds", type=_bounds, action="append", default=[], metavar="NAME=LO:HI",
-                   help="bounds of a parameter in the unit of its name, either side may be empty "
-                        "(repeatable; default: >= 0 for sizes, free angles, 0:1 damping ratios)")
     p.add_argument("--starts", type=_modes, default=4,
                    help="starting points, spread around the model's values (default 4)")
     p.add_argument("--steps", type=_modes, default=30,
                    help="Levenberg-Marquardt iterations per start at most (default 30)")
-    _dynamics_options(p, ("full", "simplified"))
-    p.add_argument("--rtol", type=_tolerance, default=1e-5, metavar="TOL",
-                   help="relative tolerance of the integration (default 1e-5; the absolute one is "
-                        "1e-6 of it)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot measured vs fitted")
 
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")

@@ -34,9 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._io import apply_overrides, model_to_toml, parameter
-from ._simulate import Plan, Settings, plan, solve
+from ._simulate import Plan, Settings, solve
 from ._study import check_speeds
-from ._sweep import progress_bar, statistics
+from ._sweep import plan_common, progress_bar, statistics
 from ._validation import IntegrationError, ModelError
 
 FORMAT = "gearjax-grid-1"
@@ -104,19 +104,12 @@ def axes(system, params) -> list[Axis]:
 
 
 def _group_plan(system, cont, settings, speeds) -> Plan:
-    """A plan covering a group: the most retained modes and steps of its corner designs.
-
-    The corners (every continuous axis at its first or last value) also check the values
-    concretely (the model's constructors), before anything is compiled.
-    """
+    """A plan covering a group: ``plan_common`` of its corner designs (every continuous axis
+    at its first or last value), which also checks the values concretely (the model's
+    constructors) before anything is compiled."""
     corners = itertools.product(*[sorted({a.values[0], a.values[-1]}) for a in cont])
-    runs = [plan(apply_overrides(system, dict(zip([a.name for a in cont], c))), settings, speeds)
-            for c in corners]
-    if len({(r.n_rigid, r.revolutions, r.samples) for r in runs}) > 1:
-        raise ModelError("the grid's corner designs differ in rigid-body modes; narrow the "
-                         "parameter ranges so that every design has the same supports")
-    return Plan(runs[0].n_rigid, max(r.n_keep for r in runs), max(r.max_steps for r in runs),
-                runs[0].revolutions, runs[0].samples)
+    names = [a.name for a in cont]
+    return plan_common([apply_overrides(system, dict(zip(names, c))) for c in corners], settings, speeds)
 
 
 @dataclass(frozen=True)

@@ -62,24 +62,21 @@ def run_designs(systems, *, coupling: str = "full", **options) -> dict:
     ``statistics`` arrays with a leading design axis. Raises on a failed solve.
     """
     settings = Settings(coupling=coupling, **options)
-    runs = [plan(s, settings) for s in systems]
-    run = max(runs, key=lambda r: r.max_steps)
-    if len({(r.n_rigid, r.n_keep, r.samples) for r in runs}) > 1:
-        run = plan_common(systems, settings)
+    run = plan_common(systems, settings)
     stats = jax.device_get(_designs_jit(stack(systems), settings, run))
     check_status(stats["status"], stats["steps"], f"{coupling} coupling designs")
     return stats
 
 
-def plan_common(systems, settings):
-    """A plan covering all designs: the most retained modes, steps and samples."""
-    runs = [plan(s, settings) for s in systems]
+def plan_common(systems, settings, speeds=None):
+    """A plan covering all designs (at ``speeds`` [rad/s], default each its own): the most
+    retained modes and steps of them. They must share rigid-body modes and hunting period."""
+    runs = [plan(s, settings, speeds) for s in systems]
     if len({(r.n_rigid, r.revolutions, r.samples) for r in runs}) > 1:
         raise ModelError("the designs differ in rigid-body modes, teeth or hunting period; "
                          "batch them in groups that share these")
-    keep = min(r.n_keep for r in runs)
-    return type(runs[0])(runs[0].n_rigid, keep, max(r.max_steps for r in runs), runs[0].revolutions,
-                         runs[0].samples)
+    return type(runs[0])(runs[0].n_rigid, max(r.n_keep for r in runs), max(r.max_steps for r in runs),
+                         runs[0].revolutions, runs[0].samples)
 
 
 @dataclass(frozen=True)
