@@ -30,14 +30,12 @@ from jaxtyping import Array, Float
 
 from ._assembly import assemble, contact_stiffness, pair_state
 from ._excitation import (
-    contact_length_at,
+    contact_integrals,
     eccentricity_deviation,
     eccentricity_force,
     eccentricity_mass_row,
     mesh_position,
-    mesh_stiffness_at,
     misalignment_coefficients,
-    profile_misalignment_integral,
 )
 from ._modal import mass_normalised_modes, rigid_body_count
 from ._validation import ModelError
@@ -224,13 +222,11 @@ def mesh_state(reduced: Reduced, t, theta):
     for p, pair in enumerate(system.pairs):
         geometry = reduced.geometries[p]
         xi = mesh_position(t, pair, geometry, reduced.spins[pair.driving])
-        k0 = reduced.contact_stiffness[p]
-        kg = mesh_stiffness_at(xi, pair, geometry, reduced.mean_kg[p], k0)
-        integral = profile_misalignment_integral(xi, pair, geometry, reduced.misalignment[p])
-        if pair.stiffness_model == "constant":
-            local_error = integral / contact_length_at(xi, pair, geometry)
-        else:
-            local_error = integral * k0 / kg
+        length, integral = contact_integrals(xi, pair, geometry, reduced.misalignment[p])
+        local_error = integral / length
+        # kg = k0 L(ξ) (Eq. 27), or the mean of a "constant" pair
+        kg = reduced.mean_kg[p] + 0.0 * xi if pair.stiffness_model == "constant" else \
+            reduced.contact_stiffness[p] * length
         gears = (pair.driving, pair.driven)
         disks = [system.disks[g] for g in gears]
         phases = jnp.stack([reduced.spins[g] * t + theta[g] + d.eccentricity_phase

@@ -6,19 +6,43 @@ transverse position s [m] on the line of action, measured from the start of
 the active path of contact (s = 0 where the driven tip circle cuts the line of
 action, s = εα·pbt where the driving one does). Each shape is an equinox
 module whose floats are differentiable leaves.
+
+Each shape also integrates itself exactly along contact lines (``line_integral``): a
+line with leading end at ``lead`` sits at s = lead − slope·z across the face, so a
+harmonic integrates in closed form and a piecewise-linear shape by the midpoint rule
+between its kinks. The dynamics evaluate these integrals at every solver stage, and
+their derivatives at every stage of a reverse-mode gradient, so they are kept to a few
+operations per line.
 """
 
 from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
-from ._validation import ModelError, check_nonnegative, check_range, check_shape
+from ._validation import ModelError, _is_concrete, check_nonnegative, check_range, check_shape, is_zero
 
 
 def _f(x):
     return jnp.asarray(x, dtype=float)
+
+
+def _piecewise_linear_integral(shape, kinks, lead, slope, z_lo, z_hi, base_pitch, active_length):
+    """∫ e(lead − slope·z) dz over [z_lo, z_hi] of each line, exact for a shape that is
+    linear in s between the increasing ``kinks``: the midpoint rule on each piece.
+
+    Kink s_k is crossed at z = (lead − s_k)/slope, decreasing in k, so the pieces' ends
+    need no sort; a spur line (slope 0) has one s and one piece.
+    """
+    helical = slope > 1e-12
+    z_k = (lead[:, None] - kinks[::-1][None, :]) / jnp.where(helical, slope, 1.0)
+    z_k = jnp.where(helical, jnp.clip(z_k, z_lo[:, None], z_hi[:, None]), z_lo[:, None])
+    ends = jnp.concatenate([z_lo[:, None], z_k, z_hi[:, None]], axis=1)
+    length = ends[:, 1:] - ends[:, :-1]
+    s = lead[:, None] - slope * 0.5 * (ends[:, 1:] + ends[:, :-1])
+    return jnp.sum(length * shape(s, base_pitch, active_length), axis=1)
 
 
 class HarmonicProfile(eqx.Module):
@@ -50,14 +74,21 @@ class HarmonicProfile(eqx.Module):
             return 0.0 * s
         return self.amplitude * jnp.sin(2 * jnp.pi * self.order * s / base_pitch + self.phase)
 
-    def breakpoints(self, base_pitch, active_length):
-        """Path positions where the shape has a kink [m]: none (it is smooth)."""
-        return jnp.zeros((0,))
+    def line_integral(self, lead, slope, z_lo, z_hi, base_pitch, active_length):
+        """∫ e dz along each contact line s = lead − slope·z, z ∈ [z_lo, z_hi] [m²], exactly:
+        ∫ A sin(c − a z) dz = h A sin(c − a z̄) sinc(a h / 2), a = k·slope, h = z_hi − z_lo,
+        z̄ the midpoint (sinc(x) = sin x / x, so spur lines need no special case)."""
+        if self.form == "transmission" or is_zero(self.amplitude):
+            return jnp.zeros_like(lead)
+        k = 2 * jnp.pi * self.order / base_pitch
+        h = z_hi - z_lo
+        centre = k * (lead - 0.5 * slope * (z_hi + z_lo)) + self.phase
+        return h * self.amplitude * jnp.sin(centre) * jnp.sinc(k * slope * h / (2 * jnp.pi))
 
     def mean_error(self, xi, base_pitch):
         """The prescribed line-averaged error ē(ξ) of the "transmission" form [m]."""
-        if self.form != "transmission":
-            return 0.0 * xi
+        if self.form != "transmission" or is_zero(self.amplitude):
+            return jnp.zeros_like(xi)
         return self.amplitude * jnp.sin(2 * jnp.pi * self.order * xi / base_pitch + self.phase)
 
 
@@ -83,10 +114,14 @@ class TipRelief(eqx.Module):
         into_tip = (s - (active_length - self.length)) if self.gear == 1 else (self.length - s)
         return -self.depth * jnp.clip(into_tip / self.length, 0.0, 1.0)
 
-    def breakpoints(self, base_pitch, active_length):
-        """The start of the relief on the path [m] (its one kink)."""
+    def line_integral(self, lead, slope, z_lo, z_hi, base_pitch, active_length):
+        """∫ e dz along each contact line [m²], exact: linear on either side of the relief's
+        start (its other kink is the end of the path, where the lines' parts end)."""
+        if is_zero(self.depth):
+            return jnp.zeros_like(lead)
         start = active_length - self.length if self.gear == 1 else self.length
-        return jnp.reshape(start, (1,))
+        return _piecewise_linear_integral(self, jnp.reshape(start, (1,)), lead, slope, z_lo, z_hi,
+                                          base_pitch, active_length)
 
 
 class ProfileTable(eqx.Module):
@@ -105,13 +140,19 @@ class ProfileTable(eqx.Module):
             raise ModelError(f"profile_table.position has shape {n}; needs at least 2 points")
         check_range("profile_table.position", self.position, unit="m")
         check_range("profile_table.deviation", self.deviation, unit="m")
+        if _is_concrete(self.position) and np.any(np.diff(np.asarray(self.position)) <= 0):
+            raise ModelError(f"profile_table.position = {np.asarray(self.position).tolist()}; "
+                             "valid: strictly increasing path positions [m]")
 
     def __call__(self, s, base_pitch, active_length):
         return jnp.interp(s, self.position, self.deviation)
 
-    def breakpoints(self, base_pitch, active_length):
-        """The table's positions [m]: the interpolant's kinks."""
-        return self.position
+    def line_integral(self, lead, slope, z_lo, z_hi, base_pitch, active_length):
+        """∫ e dz along each contact line [m²], exact: linear between the table's positions."""
+        if is_zero(self.deviation):
+            return jnp.zeros_like(lead)
+        return _piecewise_linear_integral(self, self.position, lead, slope, z_lo, z_hi,
+                                          base_pitch, active_length)
 
 
 ProfileShape = HarmonicProfile | TipRelief | ProfileTable

@@ -11,12 +11,11 @@ line of action.
 from __future__ import annotations
 
 import jax.numpy as jnp
-import numpy as np
 
 from ._contact import contact_length
 from ._mesh import normal_angle, structure_vector
+from ._validation import is_zero
 
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
 _MAX_LINES = 5
 """Contact lines summed: enough for εα + εβ ≤ 4 (checked by ``check_line_count``)."""
 
@@ -49,26 +48,22 @@ def contact_length_at(xi, pair, geometry):
     )
 
 
-def mesh_stiffness_at(xi, pair, geometry, mean_stiffness, k0):
-    """kg(ξ) [N/m]: k0·L(ξ) (Eq. 27), or the constant kg of a ``constant`` pair."""
-    if pair.stiffness_model == "constant":
-        return mean_stiffness + 0.0 * xi
-    return k0 * contact_length_at(xi, pair, geometry)
+def _line_fractions(xi, geometry):
+    """Each contact line's leading end [base pitches] and the part of the face, [lo, hi] ⊂
+    [0, 1], over which it lies in the active zone.
 
-
-def _line_segments(xi, pair, geometry):
-    """Face interval [z_lo, z_hi] ⊂ [0, b] of every contact line inside the active zone."""
-    pbt = geometry.base_pitch
-    zone = geometry.contact_ratio_transverse * pbt
-    b = pair.face_width
-    lead = jnp.mod(xi, pbt) + pbt * jnp.arange(-1, _MAX_LINES)
-    slope = jnp.abs(jnp.tan(geometry.base_helix_angle))
-    helical = slope > 1e-12
-    safe = jnp.where(helical, slope, 1.0)
-    # Line position at face z is s = lead − slope·z; keep 0 ≤ s ≤ zone.
-    z_lo = jnp.where(helical, jnp.clip((lead - zone) / safe, 0.0, b), jnp.where(lead <= zone, 0.0, b))
-    z_hi = jnp.where(helical, jnp.clip(lead / safe, 0.0, b), jnp.where(lead >= 0.0, b, 0.0))
-    return lead, slope, z_lo, jnp.maximum(z_hi, z_lo)
+    In pitches a line sits at s = lead − εβ·z/b; 0 ≤ s ≤ εα is inside (a spur line is in
+    for 0 ≤ s < εα, as in ``_contact.contact_length``). Working in pitches and face
+    fractions keeps the clip bounds constant: these few operations run at every solver
+    stage, and their derivatives at every stage of a reverse-mode gradient.
+    """
+    lead = jnp.mod(xi / geometry.base_pitch, 1.0) + jnp.arange(-1.0, _MAX_LINES)
+    eps_alpha, eps_beta = geometry.contact_ratio_transverse, geometry.contact_ratio_overlap
+    helical = eps_beta > 1e-12
+    inverse = 1.0 / jnp.where(helical, eps_beta, 1.0)
+    lo = jnp.where(helical, jnp.clip((lead - eps_alpha) * inverse, 0.0, 1.0), (lead >= eps_alpha) * 1.0)
+    hi = jnp.where(helical, jnp.clip(lead * inverse, 0.0, 1.0), (lead >= 0.0) * 1.0)
+    return lead, lo, jnp.maximum(hi, lo)
 
 
 def misalignment_coefficients(pair, geometry, rotation):
@@ -87,46 +82,38 @@ def misalignment_coefficients(pair, geometry, rotation):
     return jnp.stack([base, em(zero + 1.0, zero) - base, em(zero, zero + 1.0) - base])
 
 
-def _pieces(lead, slope, z_lo, z_hi, kinks):
-    """Split each line's face interval at the z where it crosses a profile kink.
+def contact_integrals(xi, pair, geometry, misalignment):
+    """L(ξ) [m] and ∫ (e_f1 + e_f2 + e_m) dℓ [m²] over the contact lines (Eq. 15–16, 19,
+    21-e, 27), exactly.
 
-    A line sits at s = lead − slope·z, so kink s_k is at z = (lead − s_k)/slope; between
-    kinks the profile shapes are smooth and Gauss–Legendre converges fast. Returns the
-    pieces' ends (lines, pieces + 1), sorted; empty pieces have zero length.
+    Each line's part inside the active zone is z ∈ [z_lo, z_hi] at s = lead − slope·z;
+    dℓ = dz / cos βb. Profile errors are functions of s and integrate themselves
+    (``_errors``: closed form, or the midpoint rule between kinks); misalignment is
+    affine in the contact point (``misalignment_coefficients``, u = active_start + s,
+    w = z − b/2), so the midpoint rule is exact for it. Divided by L(ξ) the integral is
+    the contact-length-weighted mean ē of Eq. 25.
     """
-    if kinks.shape[0] == 0:
-        return jnp.stack([z_lo, z_hi], axis=1)
-    helical = slope > 1e-12
-    z_k = (lead[:, None] - kinks[None, :]) / jnp.where(helical, slope, 1.0)
-    z_k = jnp.where(helical, jnp.clip(z_k, z_lo[:, None], z_hi[:, None]), z_lo[:, None])
-    return jnp.sort(jnp.concatenate([z_lo[:, None], z_k, z_hi[:, None]], axis=1), axis=1)
+    lead, lo, hi = _line_fractions(xi, geometry)
+    pbt, b = geometry.base_pitch, pair.face_width
+    per_length = 1.0 / jnp.cos(geometry.base_helix_angle)
+    length = b * per_length * jnp.sum(hi - lo)
+    # In metres: s = lead − slope·z on z ∈ [z_lo, z_hi] (slope·b = εβ·pbt).
+    lead, slope, z_lo, z_hi = pbt * lead, jnp.abs(jnp.tan(geometry.base_helix_angle)), b * lo, b * hi
+    zone = geometry.contact_ratio_transverse * pbt
+    per_line = [shape.line_integral(lead, slope, z_lo, z_hi, pbt, zone) for shape in pair.profile_errors]
+    if not is_zero(pair.misalignment):  # an aligned pair skips it, derivatives and all
+        middle = 0.5 * (z_hi + z_lo)
+        u = geometry.active_start + lead - slope * middle
+        w = middle - 0.5 * b
+        per_line.append((z_hi - z_lo) * (misalignment[0] + u * misalignment[1] + w * misalignment[2]))
+    prescribed = sum(shape.mean_error(xi, pbt) for shape in pair.profile_errors
+                     if hasattr(shape, "mean_error"))
+    return length, jnp.sum(sum(per_line)) * per_length + prescribed * length
 
 
 def profile_misalignment_integral(xi, pair, geometry, misalignment):
-    """∫ (e_f1 + e_f2 + e_m) dℓ over the contact lines [m²] (Eq. 15–16, 19, 21-e).
-
-    Gauss–Legendre points on each line's part inside the active zone, split at the
-    profile shapes' kinks (tip-relief start, table points) so each piece is smooth;
-    profile errors are functions of the path position s, misalignment of the contact
-    point (``misalignment_coefficients``), with u = active_start + s and w = z − b/2.
-    Divided by L(ξ) this is the contact-length-weighted mean ē of Eq. 25.
-    """
-    lead, slope, z_lo, z_hi = _line_segments(xi, pair, geometry)
-    zone = geometry.contact_ratio_transverse * geometry.base_pitch
-    kinks = jnp.concatenate([jnp.zeros((0,))] + [shape.breakpoints(geometry.base_pitch, zone)
-                                                 for shape in pair.profile_errors])
-    ends = _pieces(lead, slope, z_lo, z_hi, kinks)
-    half = 0.5 * (ends[:, 1:] - ends[:, :-1])  # (lines, pieces)
-    z = 0.5 * (ends[:, 1:] + ends[:, :-1])[..., None] + half[..., None] * _GAUSS_X
-    s = lead[:, None, None] - slope * z
-    e = sum(shape(s, geometry.base_pitch, zone) for shape in pair.profile_errors)
-    u = geometry.active_start + s
-    w = z - 0.5 * pair.face_width
-    e = e + misalignment[0] + u * misalignment[1] + w * misalignment[2]
-    weights = half[..., None] * _GAUSS_W / jnp.cos(geometry.base_helix_angle)
-    prescribed = sum(shape.mean_error(xi, geometry.base_pitch) for shape in pair.profile_errors
-                     if hasattr(shape, "mean_error"))
-    return jnp.sum(weights * e) + prescribed * contact_length_at(xi, pair, geometry)
+    """∫ (e_f1 + e_f2 + e_m) dℓ over the contact lines [m²] (``contact_integrals``)."""
+    return contact_integrals(xi, pair, geometry, misalignment)[1]
 
 
 def eccentricity_deviation(phases, eccentricities, pair, geometry):

@@ -88,17 +88,20 @@ class Settings:
 
 _SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
 _ADJOINTS = ("recursive", "forward")
-_CHECKPOINTS = 1000
+_CHECKPOINTS = 20_000
 
 
 def _adjoint(kind: str, max_steps: int):
-    """Reverse mode stores ``_CHECKPOINTS`` states (a few kB each; the saved outputs are
-    buffers outside them): enough that binomial checkpointing recomputes each step at
-    most twice for runs up to ~500k steps, where diffrax's default (log max_steps ≈ 13
-    checkpoints) recomputes each about five times and doubles the gradient's cost."""
+    """Reverse mode stores up to ``_CHECKPOINTS`` solver states (about 1 kB each for
+    yu2017's 26 states; the saved outputs are buffers outside them): at least as many as
+    the steps of a typical run (yu2017 at 420 rpm takes 12 000), so each step is
+    recomputed once on the way back. diffrax's default, ~√(2·max_steps) (780 for yu2017),
+    recomputes most steps twice: the gradient took 20–30 % longer with 1000."""
     if kind == "forward":
         return diffrax.ForwardMode()
     return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(_CHECKPOINTS, max_steps))
+
+
 NON_FINITE = 99  # status of a run whose state became NaN or infinite
 
 

@@ -25,6 +25,12 @@ def _is_concrete(value) -> bool:
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
 
 
+def is_zero(value) -> bool:
+    """A concrete value that is exactly zero everywhere: a term it multiplies can be left
+    out of the traced computation (and of its derivatives), exactly."""
+    return _is_concrete(value) and not np.any(np.asarray(value))
+
+
 def _describe(lo, hi, lo_open, hi_open) -> str:
     if lo is not None and hi is not None:
         return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"

@@ -52,7 +52,30 @@ def test_tip_relief_and_table_integrals_match_brute_force(xi_fraction):
 
     got = float(profile_misalignment_integral(xi, pair, g, misalignment_coefficients(pair, g, 1)))
     want = brute_force_integral(xi, pair, g, error)
-    assert got == pytest.approx(want, rel=2e-3, abs=1e-12)
+    # The exact piecewise integral; the sampled one is off by O(1/n) at the zone's edges
+    # (3.8e-4 at 400k points, 3.3e-5 at 4M, on a sum that cancels to 5 % of its terms).
+    assert got == pytest.approx(want, rel=5e-4, abs=1e-12)
+
+
+@pytest.mark.parametrize("xi_fraction", [0.0, 0.23, 0.61, 0.97])
+def test_helical_profile_harmonics_match_brute_force(xi_fraction):
+    """The closed-form line integral of a profile-form harmonic (two orders, εβ ≈ 1.1, where
+    the lines average the first order almost away)."""
+    first, second = gj.HarmonicProfile(amplitude=3e-6, phase=-1.0), \
+        gj.HarmonicProfile(amplitude=6e-6, phase=0.7, order=2)
+    pair = helical_pair(profiles=(second, first))
+    g = gj.pair_geometry(pair, 1)
+    pbt = float(g.base_pitch)
+    xi = xi_fraction * pbt
+    got = float(profile_misalignment_integral(xi, pair, g, jnp.zeros(3)))
+    want = brute_force_integral(xi, pair, g, lambda s, z: 6e-6 * np.sin(4 * np.pi * s / pbt + 0.7)
+                                + 3e-6 * np.sin(2 * np.pi * s / pbt - 1.0))
+    assert got == pytest.approx(want, rel=2e-5)
+
+
+def test_profile_table_positions_must_increase():
+    with pytest.raises(gj.ModelError, match=r"profile_table.position = \[0.0, 0.004, 0.003\]; valid: strictly"):
+        gj.ProfileTable(position=[0.0, 4e-3, 3e-3], deviation=[0.0, 1e-6, 0.0])
 
 
 def test_contact_length_is_the_integral_of_one():
