@@ -281,8 +281,8 @@ def _parser() -> _Parser:
                    help="input-shaft speed of a time history [rpm] (default: the model's)")
     p.add_argument("--starts", type=_modes, default=4,
                    help="starting points, spread around the model's values (default 4)")
-    p.add_argument("--steps", type=_modes, default=30,
-                   help="Levenberg-Marquardt iterations per start at most (default 30)")
+    p.add_argument("--steps", type=_modes, default=50,
+                   help="L-BFGS iterations per start at most (default 50)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot measured vs fitted")
 
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of the first pair")
@@ -690,7 +690,9 @@ def _fit(args) -> None:
     for name, value, sigma in zip(result.names, result.estimates, result.uncertainty):
         print(f"{name:<{width}} {value:>13.6g} {sigma:>11.3g}  {unit(name)}")
     print(f"loss (mean squared residual / data {'variance' if data.kind == 'dte' else 'mean square'}) "
-          f"{result.loss:.4g}; starts: " + ", ".join(f"{s['loss']:.3g}" for s in result.starts))
+          f"{result.loss:.4g}; starts: " + ", ".join(f"{s['loss']:.3g} ({s['iterations']} iterations, "
+                                                     f"{s['evaluations']} evaluations)"
+                                                     for s in result.starts))
     if args.plot is not None:
         print(f"wrote {args.plot}")
 

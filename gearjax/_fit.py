@@ -10,12 +10,20 @@ least-squares offset, not fitted. The loss is the mean squared residual divided 
 data's variance (history) or mean square (speeds), so 0 is a perfect fit and 1 is no
 better than a constant.
 
-The optimiser is Levenberg–Marquardt in the unconstrained coordinates z of ``_bounds.box``
-(each parameter stays inside its bounds by construction), from several deterministic
-starts. Each iteration needs the residuals r and their Jacobian J = ∂r/∂x, from one
-compiled ``jax.jacfwd`` of the solve (diffrax ``ForwardMode``, ``Settings(adjoint="forward")``),
-reused for every start and, at the optimum, for the uncertainty: the Gauss–Newton
-covariance cov = σ²(JᵀJ)⁻¹ with σ² = SSE/(N − p − c), c = 1 for the offset of a history.
+The optimiser is L-BFGS in the unconstrained coordinates z of ``_bounds.box`` (each
+parameter stays inside its bounds by construction), from several deterministic starts,
+the best kept. Each evaluation gives the residuals r and their Jacobian J = ∂r/∂x, from
+one compiled ``jax.jacfwd`` of the solve (diffrax ``ForwardMode``,
+``Settings(adjoint="forward")``), reused for every start: the loss and its gradient
+2·J_zᵀr/(N·scale) (J_z = J·dx/dz) come together. The direction is optax's
+``scale_by_lbfgs``; the step length is a backtracking Armijo line search run on the host,
+in Python, around that compiled model (``minimise``), not optax's ``lbfgs`` with its
+zoom line search, for two reasons: that search puts the whole diffrax solve inside a
+``lax.while_loop`` of the update (~55 s to compile), and its curvature test fails on the
+slightly noisy loss of an adaptive solver (up to ~30 evaluations per iteration). At the
+optimum the same J gives the uncertainty from the curvature of the loss: the
+Gauss–Newton covariance cov = σ²(JᵀJ)⁻¹ with σ² = SSE/(N − p − c), c = 1 for the offset of
+a history.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from ._bounds import box
 from ._io import apply_overrides
@@ -313,50 +322,125 @@ def _residuals(y, measurement):
     return r - r.mean() if measurement.kind == "dte" else r
 
 
-def _levenberg_marquardt(evaluate, x_start, names, bounds, steps: int):
-    """Minimise SSE(x(z)) from ``x_start``; ``evaluate(x)`` → (residuals, ∂r/∂x, model) or
-    None when the solve fails. Returns (x, sse, evaluate(x), iterations), None if the start
-    fails.
+@functools.cache
+def _lbfgs(memory: int):
+    """(init, compiled update) of ``optax.scale_by_lbfgs``: the update only combines
+    p-vectors, so it compiles in well under a second and never contains the solve."""
+    transform = optax.scale_by_lbfgs(memory_size=memory)
+    return transform.init, jax.jit(transform.update)
 
-    Steps are capped at 1 in z (a factor e of a one-sided parameter, 57° of a phase): an
-    amplitude whose phase starts far off would otherwise jump towards 0, where its phase
-    has no gradient. Converged when the Gauss–Newton model predicts a decrease below 1e-6
-    of the SSE, or below 1e-4 once a step fails to decrease it (the adaptive solve makes
-    the SSE noisy at ~1e-5)."""
-    b = _free_angle_scale(names, box(names, x_start, bounds))
-    to_x = jax.jit(b.to_x)
-    slope = jax.jit(jax.jacfwd(b.to_x))
-    z = b.to_z(b.start)
-    x = np.asarray(to_x(z))
-    best = evaluate(x)
-    if best is None:
+
+def _descent(memory: int, state, grad, z, restart: bool):
+    """(d, state): the L-BFGS descent direction −H·∇loss at z and the memory after it.
+
+    The memory restarts (d = −∇loss/max(1, |∇loss|)) when asked to, because the last step
+    had non-positive curvature sᵀy, or when its direction is not one of descent: both
+    come from a noisy or non-convex loss and would spoil the inverse-Hessian estimate."""
+    init, update = _lbfgs(memory)
+    for fresh in ((True,) if restart else (False, True)):
+        direction, new = update(jnp.asarray(grad), init(jnp.asarray(z)) if fresh else state, jnp.asarray(z))
+        d = -np.asarray(direction)
+        if grad @ d < 0:
+            break
+    return d, new
+
+
+def _line_search(evaluate, z, loss, grad, d, *, cap, halvings, c1, negligible, noise):
+    """(accepted trial or None, step, evaluations): backtracking Armijo from α = 1, the
+    step shortened first so that no component exceeds ``cap``, a trial accepted if it
+    meets the Armijo condition to within ``noise`` (the loss's own scatter); None once a
+    trial's predicted decrease −α·∇loss·d falls below ``negligible`` or ``halvings``
+    halvings fail."""
+    alpha, slope, calls = min(1.0, cap / np.max(np.abs(d))), float(grad @ d), 0
+    for _ in range(halvings + 1):
+        if -alpha * slope < negligible:
+            break
+        trial = evaluate(z + alpha * d)
+        calls += 1
+        if trial is not None and trial[0] <= loss + c1 * alpha * slope + noise:
+            return trial, alpha * d, calls
+        alpha /= 2
+    return None, None, calls
+
+
+@dataclass(frozen=True)
+class Minimum:
+    """The end of one start of ``minimise``: z, the loss there, what ``evaluate`` returned
+    with it, the accepted steps (``iterations``) and the calls of ``evaluate``."""
+
+    z: np.ndarray
+    loss: float
+    aux: object
+    iterations: int
+    evaluations: int
+
+
+def minimise(evaluate, z0, *, steps: int, memory: int = 10, ftol: float = 1e-5, noise: float = 0.0,
+             floor: float = 0.0, halvings: int = 8, cap: float = 1.0, c1: float = 1e-4) -> Minimum | None:
+    """Minimise a loss of the unconstrained z from ``z0`` by L-BFGS: the direction from
+    ``optax.scale_by_lbfgs`` (``memory`` past steps), the step length from a backtracking
+    Armijo line search run here, in Python, around ``evaluate``.
+
+    ``evaluate(z)`` → (loss, ∂loss/∂z, aux) or None when it fails (a failed solve, a
+    non-finite value). One call gives the value and the gradient, so the accepted trial of
+    a line search is the next iterate without a further call. Each line search tries
+    α = 1 first, shortened so that no component of the step in z exceeds ``cap`` (1: a
+    phase moves at most 57°, a one-sided parameter by a factor e; an amplitude whose phase
+    starts far off would otherwise jump towards 0, where its phase has no gradient), and
+    halves α up to ``halvings`` times until loss(z + αd) ≤ loss(z) + c1·α·∇loss·d + ε; a
+    failed evaluation is a rejected trial. ε = noise·loss + floor is the loss's own
+    scatter (0 for a smooth loss; an adaptive solve scatters it by a small fraction of
+    its value, and ``floor`` is that scatter of a loss near 0): without it, the last step
+    of a converging start is rejected on noise and the search halves on in vain.
+
+    Stops after ``steps`` accepted steps, when a step lowers the loss by less than
+    ftol·loss + floor, when the predicted decrease −α·∇loss·d of the next trial is below
+    that, or when the line search fails. Returns None if ``evaluate(z0)`` fails.
+    """
+    z = np.asarray(z0, float)
+    first = evaluate(z)
+    if first is None:
         return None
-    sse, damping, iterations = float(best[0] @ best[0]), 1e-2, 0
+    (loss, grad, aux), evaluations, iterations = first, 1, 0
+    state, restart = _lbfgs(memory)[0](jnp.asarray(z)), False
     while iterations < steps:
-        iterations += 1
-        r, jac = best[:2]
-        jz = jac @ np.asarray(slope(z))
-        g, h = jz.T @ r, jz.T @ jz
-        scaled = h + damping * np.diag(np.maximum(np.diag(h), 1e-12 * np.max(np.diag(h))))
-        dz = -np.linalg.lstsq(scaled, g, rcond=None)[0]
-        dz *= min(1.0, 1.0 / max(np.max(np.abs(dz)), 1e-300))
-        predicted = -(g @ dz) - 0.5 * dz @ h @ dz
-        if predicted < 1e-6 * sse:
+        d, state = _descent(memory, state, grad, z, restart)
+        if not grad @ d < 0:  # a zero gradient: nothing lowers the loss to first order
             break
-        trial = np.asarray(to_x(z + dz))
-        result = evaluate(trial)
-        if result is not None and float(result[0] @ result[0]) < sse:
-            z, x, best = z + dz, trial, result
-            sse, damping = float(result[0] @ result[0]), damping / 3
-        elif predicted < 1e-4 * sse or damping > 1e8:
+        trial, step, calls = _line_search(evaluate, z, loss, grad, d, cap=cap, halvings=halvings, c1=c1,
+                                          negligible=ftol * loss + floor, noise=noise * loss + floor)
+        evaluations += calls
+        if trial is None:
             break
-        else:
-            damping *= 10
-    return x, sse, best, iterations
+        restart = not step @ (trial[1] - grad) > 0
+        decrease = loss - trial[0]
+        z, (loss, grad, aux), iterations = z + step, trial, iterations + 1
+        if decrease < ftol * (loss + decrease) + floor:
+            break
+    return Minimum(z, float(loss), aux, iterations, evaluations)
+
+
+def _normalised_loss(evaluate, b, norm: float):
+    """``evaluate(x)`` → (r, ∂r/∂x, model) or None, as a loss of the box's z for
+    ``minimise``: (SSE/norm, 2·J_zᵀr/norm, (x, evaluate(x))) with J_z = ∂r/∂x · dx/dz,
+    or None when the solve fails or the gradient is not finite."""
+    to_x, slope = jax.jit(b.to_x), jax.jit(jax.jacfwd(b.to_x))
+
+    def loss(z):
+        x = np.asarray(to_x(jnp.asarray(z)))
+        result = evaluate(x)
+        if result is None:
+            return None
+        r, jac = result[:2]
+        grad = 2 * (jac @ np.asarray(slope(jnp.asarray(z)))).T @ r / norm
+        value = float(r @ r) / norm
+        return (value, grad, (x, result)) if np.isfinite(value) and np.all(np.isfinite(grad)) else None
+
+    return loss
 
 
 def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | None = None,
-        starts: int = 4, steps: int = 30, coupling: str = "full", **options) -> FitResult:
+        starts: int = 4, steps: int = 50, coupling: str = "full", **options) -> FitResult:
     """Fit ``names`` (continuous parameters, in the unit of each name) to ``measurement``.
 
     **Arguments**
@@ -365,7 +449,8 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
       their own speeds.
     - ``bounds``: {name: (lo, hi)} replacing ``_bounds.default_bounds``.
     - ``starts``: deterministic starting points (``starting_points``); the best is kept.
-    - ``steps``: Levenberg–Marquardt iterations per start, at most.
+    - ``steps``: L-BFGS iterations (accepted steps) per start, at most; 50, more than the
+      5–15 that a 2-parameter fit takes, leaves room for fits of more parameters.
     - ``coupling`` and further keywords go to ``Settings`` (``cutoff_hz``, ``rtol``, …).
 
     Raises ``ModelError`` for bad input before anything is compiled and
@@ -419,18 +504,21 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
     n = len(measurement.points)
     outcomes, best = [], None
     for x0 in starting_points(names, nominal, bounds, starts):
-        result = _levenberg_marquardt(evaluate, x0, names, bounds, steps)
-        if result is None:
+        b = _free_angle_scale(names, box(names, x0, bounds))
+        # The adaptive solve scatters the loss by ~1e-4 of it at rtol = 1e-5 (yu2017, 800
+        # points) and by ~rtol² near 0: differences below that are noise, not progress.
+        minimum = minimise(_normalised_loss(evaluate, b, n * scale), b.to_z(b.start), steps=steps,
+                           noise=10 * s.settings.rtol, floor=s.settings.rtol ** 2)
+        if minimum is None:
             check_status(1, 0, f"the start {dict(zip(names, x0.tolist()))}")
-        x, sse, _, iterations = result
-        x = _wrap_phases(names, x, bounds)
+        x = _wrap_phases(names, minimum.aux[0], bounds)
         outcomes.append({"start": dict(zip(names, map(float, x0))),
-                         "estimate": dict(zip(names, map(float, x))),
-                         "loss": sse / n / scale, "iterations": iterations})
-        if best is None or sse < best[1]:
-            best = result
-    x, sse, (_, jac, fitted), _ = best
-    x = _wrap_phases(names, x, bounds)
+                         "estimate": dict(zip(names, map(float, x))), "loss": minimum.loss,
+                         "iterations": minimum.iterations, "evaluations": minimum.evaluations})
+        if best is None or minimum.loss < best.loss:
+            best = minimum
+    x, (_, jac, fitted) = _wrap_phases(names, best.aux[0], bounds), best.aux[1]
+    sse = best.loss * n * scale
     dof = n - p - offset
     sigma2 = sse / dof
     try:
@@ -438,6 +526,6 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
     except np.linalg.LinAlgError:
         raise ModelError(f"the parameters {list(names)} are not identifiable from {measurement.source}: "
                          "the Jacobian of the residuals is singular at the optimum") from None
-    return FitResult(names, x, np.sqrt(np.diag(covariance)), covariance, sse / n / scale, outcomes,
+    return FitResult(names, x, np.sqrt(np.diag(covariance)), covariance, best.loss, outcomes,
                      measurement, fitted, speeds)
 
