@@ -9,6 +9,11 @@ parameters, compiles the forward solve, the reverse-mode gradient (diffrax's
 parameter), and prints the times, their ratios to one forward solve and the three
 gradients side by side with their relative differences.
 
+A last row measures the solver's own floor: the same diffrax solve (solver, tolerances,
+checkpoints, save times, number of states) of a linear time-invariant right-hand side
+built from the design's modal frequencies and damping, whose vector field costs almost
+nothing, so its gradient-to-solve ratio is what reverse mode through diffrax costs by itself.
+
     python benchmarks/gradients.py [--rpm 420] [--repeats 3] [--fd-step 1e-3]
 """
 
@@ -17,12 +22,15 @@ from __future__ import annotations
 import argparse
 import time
 
+import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import gearjax as gj
-from gearjax._simulate import check_status
+from gearjax._dynamics import reduce
+from gearjax._simulate import _SOLVERS, _adjoint, _time_grid, check_status
 from gearjax._study import RESPONSES, study
 
 NAMES = (
@@ -71,6 +79,39 @@ def central_differences(value, x, steps):
     return grad
 
 
+def solver_floor(subject, repeats):
+    """(forward time, reverse-gradient time, steps) of the same diffrax solve as ``subject``'s
+    first speed, with the right-hand side replaced by M η̈ + C η̇ + K η = b sin(ωm t) in the
+    design's retained modes (ωm its mesh frequency): the cost of the machinery alone."""
+    settings, run = subject.settings, subject.run
+    system = eqx.tree_at(lambda q: q.speed, subject.system, jnp.asarray(subject.rpm[0] * np.pi / 30))
+    reduced = reduce(system, run.n_rigid, run.n_keep)
+    _, ts = _time_grid(system, reduced, settings, run)
+    mesh = float(system.pairs[0].teeth[0]) * float(system.speed)  # rad/s
+    force = reduced.mesh_modal[0] * reduced.mean_kg[0] * 1e-6
+
+    def response(p):
+        omega, damping, b = p
+        n = omega.shape[0]
+
+        def field(t, y, args):
+            return jnp.concatenate([omega * y[n:], -omega * y[:n] - damping @ y[n:] + b * jnp.sin(mesh * t)])
+
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field), _SOLVERS[settings.solver](), 0.0, ts[-1], None, jnp.zeros(2 * n),
+            saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
+            max_steps=run.max_steps, throw=False, adjoint=_adjoint(settings.adjoint, run.max_steps))
+        return jnp.sqrt(jnp.mean(sol.ys[:, :n] ** 2)), sol.stats["num_steps"]
+
+    p = (reduced.frequencies, reduced.damping, force)
+    solve_exe = jax.jit(response).lower(p).compile()
+    grad_exe = jax.jit(jax.value_and_grad(response, has_aux=True)).lower(p).compile()
+    t_solve, (_, steps) = best_time(lambda: solve_exe(p), repeats)
+    t_grad, _ = best_time(lambda: grad_exe(p), repeats)
+    return t_solve, t_grad, int(steps)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="yu2017")
@@ -115,6 +156,9 @@ def main():
     for label, t in rows:
         print(f"{label:<34} {t:>9.3f} {t / t_solve:>15.2f}x")
     print(f"(best of {args.repeats}; target: reverse-mode gradient <= 5x one forward solve)")
+    f_solve, f_grad, f_steps = solver_floor(reverse, args.repeats)
+    print(f"solver floor, a linear right-hand side ({f_steps} steps): solve {f_solve:.3f} s, reverse "
+          f"gradient {f_grad:.3f} s = {f_grad / f_solve:.2f}x its own solve")
 
     # Sensitivities per step of each parameter's own size compare across units.
     scale = np.where(x != 0, np.abs(x), 1.0)

@@ -74,7 +74,8 @@ def test_helical_profile_harmonics_match_brute_force(xi_fraction):
 
 
 def test_profile_table_positions_must_increase():
-    with pytest.raises(gj.ModelError, match=r"profile_table.position = \[0.0, 0.004, 0.003\]; valid: strictly"):
+    message = r"profile_table.position = \[0.0, 0.004, 0.003\]; valid: strictly"
+    with pytest.raises(gj.ModelError, match=message):
         gj.ProfileTable(position=[0.0, 4e-3, 3e-3], deviation=[0.0, 1e-6, 0.0])
 
 
