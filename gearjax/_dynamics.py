@@ -224,9 +224,10 @@ def mesh_state(reduced: Reduced, t, theta):
         xi = mesh_position(t, pair, geometry, reduced.spins[pair.driving])
         length, integral = contact_integrals(xi, pair, geometry, reduced.misalignment[p])
         local_error = integral / length
-        # kg = k0 L(ξ) (Eq. 27), or the mean of a "constant" pair
-        kg = reduced.mean_kg[p] + 0.0 * xi if pair.stiffness_model == "constant" else \
-            reduced.contact_stiffness[p] * length
+        if pair.stiffness_model == "constant":
+            kg = reduced.mean_kg[p] + 0.0 * xi
+        else:
+            kg = reduced.contact_stiffness[p] * length  # k0 L(ξ), Eq. 27
         gears = (pair.driving, pair.driven)
         disks = [system.disks[g] for g in gears]
         phases = jnp.stack([reduced.spins[g] * t + theta[g] + d.eccentricity_phase

@@ -19,10 +19,9 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
-from ._validation import ModelError, _is_concrete, check_nonnegative, check_range, check_shape, is_zero
+from ._validation import ModelError, check_increasing, check_nonnegative, check_range, check_shape, is_zero
 
 
 def _f(x):
@@ -140,9 +139,7 @@ class ProfileTable(eqx.Module):
             raise ModelError(f"profile_table.position has shape {n}; needs at least 2 points")
         check_range("profile_table.position", self.position, unit="m")
         check_range("profile_table.deviation", self.deviation, unit="m")
-        if _is_concrete(self.position) and np.any(np.diff(np.asarray(self.position)) <= 0):
-            raise ModelError(f"profile_table.position = {np.asarray(self.position).tolist()}; "
-                             "valid: strictly increasing path positions [m]")
+        check_increasing("profile_table.position", self.position, "m")
 
     def __call__(self, s, base_pitch, active_length):
         return jnp.interp(s, self.position, self.deviation)

@@ -59,6 +59,13 @@ def check_range(name: str, value, lo=None, hi=None, *, lo_open=False, hi_open=Fa
         raise ModelError(f"{name} = {shown} is out of range; valid range: {valid}")
 
 
+def check_increasing(name: str, value, unit=""):
+    """Raise ``ModelError`` unless the 1-D ``value`` increases strictly."""
+    if _is_concrete(value) and np.any(np.diff(np.asarray(value, dtype=float)) <= 0):
+        raise ModelError(f"{name} = {np.asarray(value).tolist()}; valid: strictly increasing"
+                         + (f" [{unit}]" if unit else ""))
+
+
 def check_positive(name: str, value, unit=""):
     check_range(name, value, 0.0, lo_open=True, unit=unit)
 
