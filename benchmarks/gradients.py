@@ -15,6 +15,10 @@ built from the design's modal frequencies and damping, whose vector field costs 
 nothing, so its gradient-to-solve ratio is what reverse mode through diffrax costs by itself.
 
     python benchmarks/gradients.py [--rpm 420] [--repeats 3] [--fd-step 1e-3]
+
+On a small CPU, run it pinned to one core (``taskset -c 0 python benchmarks/gradients.py``):
+XLA's runtime spreads each solver step's small kernels over threads, which slows the
+reverse pass (8x instead of 5.2x on 2 cores) but not the forward solve.
 """
 
 from __future__ import annotations
