@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ._contact import contact_length
 from ._mesh import normal_angle, structure_vector
 from ._validation import is_zero
 
@@ -33,19 +32,6 @@ def check_line_count(geometry, where: str):
 def mesh_position(t, pair, geometry, driving_speed):
     """ξ(t) = Rb1·|Ω1|·t [m], the distance the contact pattern has moved (SPEC §7)."""
     return geometry.base_radii[0] * jnp.abs(driving_speed) * t
-
-
-def contact_length_at(xi, pair, geometry):
-    """L(ξ) [m] of the pair by exact contact-line geometry (Eq. 27)."""
-    return contact_length(
-        xi,
-        eps_alpha=geometry.contact_ratio_transverse,
-        eps_beta=geometry.contact_ratio_overlap,
-        base_pitch=geometry.base_pitch,
-        face_width=pair.face_width,
-        base_helix_angle=geometry.base_helix_angle,
-        max_lines=_MAX_LINES,
-    )
 
 
 def _line_fractions(xi, geometry):
@@ -93,12 +79,12 @@ def contact_integrals(xi, pair, geometry, misalignment):
     w = z − b/2), so the midpoint rule is exact for it. Divided by L(ξ) the integral is
     the contact-length-weighted mean ē of Eq. 25.
     """
-    lead, lo, hi = _line_fractions(xi, geometry)
+    pitches, lo, hi = _line_fractions(xi, geometry)
     pbt, b = geometry.base_pitch, pair.face_width
     per_length = 1.0 / jnp.cos(geometry.base_helix_angle)
     length = b * per_length * jnp.sum(hi - lo)
     # In metres: s = lead − slope·z on z ∈ [z_lo, z_hi] (slope·b = εβ·pbt).
-    lead, slope, z_lo, z_hi = pbt * lead, jnp.abs(jnp.tan(geometry.base_helix_angle)), b * lo, b * hi
+    lead, slope, z_lo, z_hi = pbt * pitches, jnp.abs(jnp.tan(geometry.base_helix_angle)), b * lo, b * hi
     zone = geometry.contact_ratio_transverse * pbt
     per_line = [shape.line_integral(lead, slope, z_lo, z_hi, pbt, zone) for shape in pair.profile_errors]
     if not is_zero(pair.misalignment):  # an aligned pair skips it, derivatives and all

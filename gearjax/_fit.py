@@ -256,12 +256,10 @@ class FitResult:
 
     def figure(self, title: str | None = None):
         """Measured vs fitted DTE (and the residual), a matplotlib Figure."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        from ._plot import finish, new_figure
 
         data = self.measurement
-        fig = Figure(figsize=(10.0, 6.5), layout="constrained")
-        FigureCanvasAgg(fig)
+        fig = new_figure(10.0, 6.5)
         top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
         history = data.kind == "dte"
         x = 1e3 * data.points if history else data.points
@@ -278,9 +276,7 @@ class FitResult:
         text = ", ".join(f"{n} = {v:.4g} ± {s:.2g} {unit(n)}"
                          for n, v, s in zip(self.names, self.estimates, self.uncertainty))
         fig.suptitle((f"{title}: " if title else "") + text, fontsize="small")
-        for ax in (top, bottom):
-            ax.grid(True, alpha=0.3)
-        return fig
+        return finish(fig, (top, bottom))
 
 
 def _free_angle_scale(names, b):

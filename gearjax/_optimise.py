@@ -88,13 +88,11 @@ class OptimisationResult:
     def figure(self, title: str | None = None):
         """The objective per step, and the response over speed before and after
         (from the re-simulation). Returns a matplotlib ``Figure``."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        from ._plot import finish, new_figure
 
         scale, unit = display_scale(self.unit)
         panels = 2 if self.before is not None else 1
-        fig = Figure(figsize=(5.5 * panels, 4.5), layout="constrained")
-        FigureCanvasAgg(fig)
+        fig = new_figure(5.5 * panels, 4.5)
         axes = fig.subplots(1, panels, squeeze=False)[0]
         steps = [h["step"] for h in self.history]
         axes[0].plot(steps, [scale * h["objective"] for h in self.history], marker=".")
@@ -109,11 +107,7 @@ class OptimisationResult:
             axes[1].set(xlabel="input speed [rpm]", title="re-simulated (gearjax.sweep)",
                         ylabel=self.response + (f" [{unit}]" if unit else ""))
             axes[1].legend(fontsize="small")
-        for ax in axes:
-            ax.grid(True, alpha=0.3)
-        if title:
-            fig.suptitle(title)
-        return fig
+        return finish(fig, axes, title)
 
 
 def display_scale(unit: str) -> tuple[float, str]:

@@ -11,6 +11,22 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 
+def new_figure(width: float, height: float) -> Figure:
+    """An empty Figure [inches] on an Agg canvas (no pyplot state)."""
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def finish(fig: Figure, axes, title: str | None = None) -> Figure:
+    """Light grids on ``axes`` and the optional ``title`` over the figure."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
 def _campbell_axes(ax, result, title):
     rpm = np.asarray(result.rpm)
     freqs = np.asarray(result.frequencies_hz)
@@ -38,8 +54,7 @@ def campbell_figure(result, uncoupled=None, title: str | None = None) -> Figure:
     - ``title``: a figure title (the model name, say).
     """
     panels = 1 if uncoupled is None else 2
-    fig = Figure(figsize=(6.5 * panels, 5.0), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(6.5 * panels, 5.0)
     axes = fig.subplots(1, panels, sharey=True, squeeze=False)[0]
     _campbell_axes(axes[0], result, "with mesh coupling" if uncoupled is not None else "")
     if uncoupled is not None:
@@ -47,15 +62,12 @@ def campbell_figure(result, uncoupled=None, title: str | None = None) -> Figure:
         top = max(axes[0].get_ylim()[1], axes[1].get_ylim()[1])
         axes[0].set_ylim(0.0, top)
     axes[0].set_ylabel("frequency [Hz]")
-    if title:
-        fig.suptitle(title)
-    return fig
+    return finish(fig, (), title)  # the Campbell axes have their grids
 
 
 def response_figure(response, title: str | None = None) -> Figure:
     """One steady-state run: DTE, mesh force, gear-centre LOA/OLOA motion, DTE spectrum."""
-    fig = Figure(figsize=(11.0, 7.5), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(11.0, 7.5)
     (a, b), (c, d) = fig.subplots(2, 2)
     t = 1e3 * np.asarray(response.time)
     a.plot(t, 1e6 * np.asarray(response.dte), lw=0.8)
@@ -70,18 +82,13 @@ def response_figure(response, title: str | None = None) -> Figure:
     f, amp = response.spectrum("dte")
     d.semilogy(f[1:], 1e6 * amp[1:], lw=0.8)
     d.set(xlabel="frequency [Hz]", ylabel="DTE amplitude [µm]", title="DTE spectrum")
-    for ax in (a, b, c, d):
-        ax.grid(True, alpha=0.3)
-    if title:
-        fig.suptitle(f"{title} at {response.rpm:g} rpm")
-    return fig
+    return finish(fig, (a, b, c, d), f"{title} at {response.rpm:g} rpm" if title else None)
 
 
 def sweep_figure(result, title: str | None = None) -> Figure:
     """DTE RMS over speed, gear-centre RMS, and Γ (Eq. 31) when both couplings ran."""
     panels = 3 if result.gamma_loa is not None else 2
-    fig = Figure(figsize=(5.5 * panels, 4.5), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(5.5 * panels, 4.5)
     axes = fig.subplots(1, panels)
     rpm = result.rpm
     axes[0].plot(rpm, 1e6 * result.stats["dte_rms_m"], marker=".", label="RMS")
@@ -100,8 +107,4 @@ def sweep_figure(result, title: str | None = None) -> Figure:
         axes[2].set(xlabel="input speed [rpm]", ylabel="Γ = (R′ − R)/R′",
                     title="effect of the coupling terms (Eq. 31)")
         axes[2].legend(fontsize="small")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    return fig
+    return finish(fig, axes, title)

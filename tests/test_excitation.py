@@ -6,13 +6,20 @@ import pytest
 
 import gearjax as gj
 from gearjax._assembly import mean_mesh_stiffness
+from gearjax._contact import contact_length
 from gearjax._excitation import (
-    contact_length_at,
     eccentricity_deviation,
     misalignment_coefficients,
     profile_misalignment_integral,
 )
 from gearjax._mesh import local_frame, structure_vector
+
+
+def contact_length_at(xi, pair, g):
+    """L(ξ) by ``_contact.contact_length``, the reference the integrals are checked against."""
+    return contact_length(xi, eps_alpha=g.contact_ratio_transverse, eps_beta=g.contact_ratio_overlap,
+                          base_pitch=g.base_pitch, face_width=pair.face_width,
+                          base_helix_angle=g.base_helix_angle)
 
 
 def helical_pair(profiles=(gj.HarmonicProfile(), gj.HarmonicProfile()), misalignment=(0.0,) * 4,
