@@ -2,23 +2,19 @@
 finite differences, against the cost of one forward solve.
 
 Builds a ``Study`` of one response (default: DTE RMS of ``yu2017`` at 420 rpm) in a few
-parameters, compiles the forward solve, the reverse-mode gradient (diffrax's
-``RecursiveCheckpointAdjoint``) and the forward-mode Jacobian (``adjoint="forward"``,
-``jax.jacfwd``) with the compile times reported apart, then times each, best of
+parameters and compiles the forward solve, the reverse-mode gradient by gearjax's
+stored-step adjoint (the default) and by diffrax's ``RecursiveCheckpointAdjoint``
+(``adjoint="recursive"``), and the forward-mode Jacobian (``adjoint="forward"``,
+``jax.jacfwd``), with the compile times reported apart. It times each, best of
 ``--repeats``, together with central finite differences (2 forward solves per
-parameter), and prints the times, their ratios to one forward solve and the three
-gradients side by side with their relative differences.
-
-A last row measures the solver's own floor: the same diffrax solve (solver, tolerances,
-checkpoints, save times, number of states) of a linear time-invariant right-hand side
-built from the design's modal frequencies and damping, whose vector field costs almost
-nothing, so its gradient-to-solve ratio is what reverse mode through diffrax costs by itself.
+parameter), and prints the times, their ratios to one forward solve and the gradients
+side by side with their relative differences.
 
     python benchmarks/gradients.py [--rpm 420] [--repeats 3] [--fd-step 1e-3]
 
 On a small CPU, run it pinned to one core (``taskset -c 0 python benchmarks/gradients.py``):
 XLA's runtime spreads each solver step's small kernels over threads, which slows the
-reverse pass (8x instead of 5.2x on 2 cores) but not the forward solve.
+reverse pass (by 1.5x on 2 cores) but not the forward solve.
 """
 
 from __future__ import annotations
@@ -26,15 +22,12 @@ from __future__ import annotations
 import argparse
 import time
 
-import diffrax
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import gearjax as gj
-from gearjax._dynamics import reduce
-from gearjax._simulate import _SOLVERS, _adjoint, _time_grid, check_status
+from gearjax._simulate import check_status
 from gearjax._study import RESPONSES, study
 
 NAMES = (
@@ -83,39 +76,6 @@ def central_differences(value, x, steps):
     return grad
 
 
-def solver_floor(subject, repeats):
-    """(forward time, reverse-gradient time, steps) of the same diffrax solve as ``subject``'s
-    first speed, with the right-hand side replaced by M η̈ + C η̇ + K η = b sin(ωm t) in the
-    design's retained modes (ωm its mesh frequency): the cost of the machinery alone."""
-    settings, run = subject.settings, subject.run
-    system = eqx.tree_at(lambda q: q.speed, subject.system, jnp.asarray(subject.rpm[0] * np.pi / 30))
-    reduced = reduce(system, run.n_rigid, run.n_keep)
-    _, ts = _time_grid(system, reduced, settings, run)
-    mesh = float(system.pairs[0].teeth[0]) * float(system.speed)  # rad/s
-    force = reduced.mesh_modal[0] * reduced.mean_kg[0] * 1e-6
-
-    def response(p):
-        omega, damping, b = p
-        n = omega.shape[0]
-
-        def field(t, y, args):
-            return jnp.concatenate([omega * y[n:], -omega * y[:n] - damping @ y[n:] + b * jnp.sin(mesh * t)])
-
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(field), _SOLVERS[settings.solver](), 0.0, ts[-1], None, jnp.zeros(2 * n),
-            saveat=diffrax.SaveAt(ts=ts),
-            stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
-            max_steps=run.max_steps, throw=False, adjoint=_adjoint(settings.adjoint, run.max_steps))
-        return jnp.sqrt(jnp.mean(sol.ys[:, :n] ** 2)), sol.stats["num_steps"]
-
-    p = (reduced.frequencies, reduced.damping, force)
-    solve_exe = jax.jit(response).lower(p).compile()
-    grad_exe = jax.jit(jax.value_and_grad(response, has_aux=True)).lower(p).compile()
-    t_solve, (_, steps) = best_time(lambda: solve_exe(p), repeats)
-    t_grad, _ = best_time(lambda: grad_exe(p), repeats)
-    return t_solve, t_grad, int(steps)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="yu2017")
@@ -130,6 +90,7 @@ def main():
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     system = gj.load_model(args.model)
     reverse = study(system, names, [args.rpm], response=args.response)
+    recursive = study(system, names, [args.rpm], response=args.response, adjoint="recursive")
     forward = study(system, names, [args.rpm], response=args.response, adjoint="forward")
     x = reverse.nominal()
     xj = jnp.asarray(x)
@@ -138,31 +99,32 @@ def main():
 
     solve_exe, c_solve = compiled(reverse, xj)
     grad_exe, c_grad = compiled(jax.value_and_grad(reverse, has_aux=True), xj)
+    rec_exe, c_rec = compiled(jax.value_and_grad(recursive, has_aux=True), xj)
     jac_exe, c_jac = compiled(jax.jacfwd(lambda v: with_aux(forward(v)), has_aux=True), xj)
-    print(f"\ncompile [s]: forward solve {c_solve:.1f}, reverse gradient {c_grad:.1f}, "
-          f"forward-mode Jacobian {c_jac:.1f}")
+    print(f"\ncompile [s]: forward solve {c_solve:.1f}, reverse gradient {c_grad:.1f} (stored steps), "
+          f"{c_rec:.1f} (recursive checkpoints), forward-mode Jacobian {c_jac:.1f}")
 
     t_solve, (value, status) = best_time(lambda: solve_exe(xj), args.repeats)
     check_status(status, 0, f"{args.rpm:g} rpm")
     t_grad, ((_, status), g_rev) = best_time(lambda: grad_exe(xj), args.repeats)
     check_status(status, 0, "the reverse-mode gradient")
+    t_rec, ((_, status), g_rec) = best_time(lambda: rec_exe(xj), args.repeats)
+    check_status(status, 0, "the reverse-mode gradient by recursive checkpoints")
     t_jac, (g_fwd, (_, status)) = best_time(lambda: jac_exe(xj), args.repeats)
     check_status(status, 0, "the forward-mode Jacobian")
     steps = args.fd_step * np.where(x != 0, np.abs(x), 1.0)
     t_fd, g_fd = best_time(lambda: central_differences(solve_exe, x, steps), args.repeats)
-    g_rev, g_fwd = np.asarray(g_rev), np.asarray(g_fwd)
+    g_rev, g_rec, g_fwd = np.asarray(g_rev), np.asarray(g_rec), np.asarray(g_fwd)
 
     print(f"\n{'method':<34} {'time [s]':>9} {'x forward solve':>16}")
     rows = (("forward solve (value only)", t_solve),
-            ("reverse mode: value_and_grad", t_grad),
+            ("reverse mode, stored steps", t_grad),
+            ("reverse mode, recursive (diffrax)", t_rec),
             ("forward mode: jacfwd", t_jac),
             (f"central differences ({2 * len(x)} solves)", t_fd))
     for label, t in rows:
         print(f"{label:<34} {t:>9.3f} {t / t_solve:>15.2f}x")
     print(f"(best of {args.repeats}; target: reverse-mode gradient <= 5x one forward solve)")
-    f_solve, f_grad, f_steps = solver_floor(reverse, args.repeats)
-    print(f"solver floor, a linear right-hand side ({f_steps} steps): solve {f_solve:.3f} s, reverse "
-          f"gradient {f_grad:.3f} s = {f_grad / f_solve:.2f}x its own solve")
 
     # Sensitivities per step of each parameter's own size compare across units.
     scale = np.where(x != 0, np.abs(x), 1.0)
@@ -176,8 +138,10 @@ def main():
               f"{g_fd[i] * scale[i]:>12.4e} {g_rev[i] / g_fd[i] - 1:>9.1e} {g_rev[i] / g_fwd[i] - 1:>9.1e}")
     rel_fd = np.max(np.abs(g_rev - g_fd) * scale) / norm
     rel_fwd = np.max(np.abs(g_rev - g_fwd) * scale) / np.max(np.abs(g_fwd * scale))
+    rel_rec = np.max(np.abs(g_rev - g_rec) * scale) / np.max(np.abs(g_rec * scale))
     print(f"\nmax |reverse − FD| / max |FD| (scaled as above): {rel_fd:.1e}; "
-          f"max |reverse − forward| / max |forward|: {rel_fwd:.1e}")
+          f"max |reverse − forward| / max |forward|: {rel_fwd:.1e}; "
+          f"stored steps against recursive checkpoints: {rel_rec:.1e}")
 
 
 if __name__ == "__main__":

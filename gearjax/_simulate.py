@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -32,7 +31,6 @@ import numpy as np
 from ._assembly import pair_state
 from ._dynamics import (
     COUPLINGS,
-    acceleration,
     hunting_revolutions,
     mesh_state,
     mode_count,
@@ -40,6 +38,7 @@ from ._dynamics import (
     settling_rate,
 )
 from ._excitation import check_line_count
+from ._integrate import ADJOINTS, SOLVERS, integrate
 from ._mesh import local_frame
 from ._validation import IntegrationError, ModelError, check_positive
 
@@ -54,9 +53,10 @@ class Settings:
     tolerances on the scaled state (ωη, η̇). ``periods``: hunting periods analysed.
     ``samples_per_mesh``: output samples per mesh period. ``solver``: "tsit5"
     (explicit, default) or "kvaerno5" (implicit). ``adjoint``: how ``jax.grad``/``jacfwd``
-    differentiate the solve, "recursive" (diffrax's ``RecursiveCheckpointAdjoint``:
-    reverse mode, the default) or "forward" (``ForwardMode``: forward mode only, for
-    ``jax.jvp``/``jacfwd``; ``gearjax.sensitivity`` explains the choice).
+    differentiate the solve: "stored" (reverse mode over the stored accepted steps, the
+    default), "recursive" (diffrax's ``RecursiveCheckpointAdjoint``) or "forward"
+    (``ForwardMode``, for ``jax.jvp``/``jacfwd`` only); ``gearjax._integrate`` describes
+    them and ``gearjax.sensitivity`` explains the choice.
     """
 
     coupling: str = "full"
@@ -69,37 +69,21 @@ class Settings:
     settle_time_constants: float = 6.0
     solver: str = "tsit5"
     max_steps: int | None = None
-    adjoint: str = "recursive"
+    adjoint: str = "stored"
 
     def __post_init__(self):
         if self.coupling not in COUPLINGS:
             raise ModelError(f"coupling = {self.coupling!r}; valid values: {', '.join(COUPLINGS)}")
-        if self.solver not in _SOLVERS:
-            raise ModelError(f"solver = {self.solver!r}; valid values: {', '.join(_SOLVERS)}")
-        if self.adjoint not in _ADJOINTS:
-            raise ModelError(f"adjoint = {self.adjoint!r}; valid values: {', '.join(_ADJOINTS)}")
+        if self.solver not in SOLVERS:
+            raise ModelError(f"solver = {self.solver!r}; valid values: {', '.join(SOLVERS)}")
+        if self.adjoint not in ADJOINTS:
+            raise ModelError(f"adjoint = {self.adjoint!r}; valid values: {', '.join(ADJOINTS)}")
         check_positive("rtol", self.rtol)
         check_positive("atol", self.atol)
         for name in ("periods", "samples_per_mesh", "settle_revolutions"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ModelError(f"{name} = {value!r}; valid range: integer >= 1")
-
-
-_SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
-_ADJOINTS = ("recursive", "forward")
-_CHECKPOINTS = 20_000
-
-
-def _adjoint(kind: str, max_steps: int):
-    """Reverse mode stores up to ``_CHECKPOINTS`` solver states (about 1 kB each for
-    yu2017's 26 states; the saved outputs are buffers outside them): at least as many as
-    the steps of a typical run (yu2017 at 420 rpm takes 12 000), so each step is
-    recomputed once on the way back. diffrax's default, ~√(2·max_steps) (780 for yu2017),
-    recomputes most steps twice: the gradient took 20–30 % longer with 1000."""
-    if kind == "forward":
-        return diffrax.ForwardMode()
-    return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(_CHECKPOINTS, max_steps))
 
 
 NON_FINITE = 99  # status of a run whose state became NaN or infinite
@@ -166,34 +150,12 @@ def solve(system, settings: Settings, run: Plan):
     reduced = reduce(system, run.n_rigid, run.n_keep)
     omega = reduced.frequencies
     start, ts = _time_grid(system, reduced, settings, run)
+    ys, code, steps = integrate(reduced, ts, settings, run.max_steps)
     n = omega.shape[0]
-    y0 = jnp.zeros(2 * n)  # at rest in the static deflection u_s
-
-    def vector_field(t, y, args):
-        eta, deta = y[:n] / omega, y[n:]
-        return jnp.concatenate([omega * deta, acceleration(reduced, t, eta, deta, settings.coupling)])
-
-    solution = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
-        _SOLVERS[settings.solver](),
-        t0=0.0,
-        t1=ts[-1],
-        dt0=None,
-        y0=y0,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol),
-        max_steps=run.max_steps,
-        throw=False,
-        adjoint=_adjoint(settings.adjoint, run.max_steps),
-    )
-    ys = solution.ys
-    eta, deta = ys[:, :n] / omega, ys[:, n:]
-    out = _outputs(reduced, ts, eta, deta)
+    out = _outputs(reduced, ts, ys[:, :n] / omega, ys[:, n:])
     out["time"] = ts - start
-    finite = jnp.all(jnp.isfinite(ys))
-    code = solution.result._value
-    out["status"] = jnp.where((code == 0) & ~finite, NON_FINITE, code)
-    out["steps"] = solution.stats["num_steps"]
+    out["status"] = jnp.where((code == 0) & ~jnp.all(jnp.isfinite(ys)), NON_FINITE, code)
+    out["steps"] = steps
     return out
 
 
