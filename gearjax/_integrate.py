@@ -24,19 +24,20 @@ and returns the state at the output times. How ``jax.grad`` goes through it is
 
 from __future__ import annotations
 
-import functools
 import math
 
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._dynamics import acceleration
 
 SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
 ADJOINTS = ("stored", "recursive", "forward")
 STORED = 20_000  # yu2017 at 420 rpm takes 10 400 accepted steps (12 000 with rejections)
+CHUNK = 128
 
 
 def vector_field(t, y, reduced, coupling: str):
@@ -78,25 +79,41 @@ def integrate(reduced, ts, settings, max_steps: int):
     return solution.ys, solution.result._value, solution.stats["num_steps"]
 
 
-def rk_step(solver, field, t0, t1, y0, args, dense: bool = True):
+def rk_step(solver, field, t0, t1, y0, args, dense: bool = True, unroll: bool = True):
     """One step of ``solver`` from (t0, y0) to t1: (y1, the dense information its
-    interpolation takes), the same numbers as diffrax's ``solver.step``.
+    interpolation takes, or None without ``dense``), the same numbers as diffrax's
+    ``solver.step`` (``tests/test_sensitivity.py``).
 
-    An explicit Runge–Kutta solver is unrolled from its own Butcher tableau (k_i = h·f_i,
-    diffrax's convention), which is about twice as fast to differentiate as diffrax's
-    loop over stages; other solvers go through ``solver.step``."""
-    if isinstance(solver, diffrax.AbstractERK):
-        tableau, h = solver.tableau, t1 - t0
-        stages = len(tableau.b_sol) if dense else 1 + max(i for i, w in enumerate(tableau.b_sol) if w)
+    An explicit Runge–Kutta solver is built from its own Butcher tableau (k_i = h·f_i,
+    diffrax's convention). Unrolled, its stages differentiate about twice as fast as
+    diffrax's loop over them one step at a time; as a loop (``unroll=False``) the
+    derivative compiles several times faster, and under ``vmap`` runs as fast. Other
+    solvers go through ``solver.step``."""
+    if not isinstance(solver, diffrax.AbstractERK):
+        term = diffrax.ODETerm(field)
+        y1, _, info, _, _ = solver.step(term, t0, t1, y0, args, solver.init(term, t0, t1, y0, args), True)
+        return y1, info if dense else None
+    tableau, h = solver.tableau, t1 - t0
+    stages = len(tableau.b_sol) if dense else 1 + max(i for i, w in enumerate(tableau.b_sol) if w)
+    if unroll:
         k = [h * field(t0, y0, args)]
         for a, c in zip(tableau.a_lower[:stages - 1], tableau.c):
             stage = y0 + sum(float(w) * ki for w, ki in zip(a, k) if w)
             k.append(h * field(t0 + float(c) * h, stage, args))
-        y1 = y0 + sum(float(w) * ki for w, ki in zip(tableau.b_sol, k) if w)
-        return y1, dict(y0=y0, y1=y1, k=jnp.stack(k)) if dense else None
-    term = diffrax.ODETerm(field)
-    y1, _, dense, _, _ = solver.step(term, t0, t1, y0, args, solver.init(term, t0, t1, y0, args), True)
-    return y1, dense
+        k = jnp.stack(k)
+    else:
+        a = np.zeros((stages, stages))
+        for i, row in enumerate(tableau.a_lower[:stages - 1]):
+            a[i + 1, :i + 1] = row
+        c = np.concatenate([[0.0], tableau.c[:stages - 1]])
+
+        def stage(k, x):
+            i, a_i, c_i = x
+            return k.at[i].set(h * field(t0 + c_i * h, y0 + a_i @ k, args)), None
+
+        k = jax.lax.scan(stage, jnp.zeros((stages,) + y0.shape), (jnp.arange(stages), a, c))[0]
+    y1 = y0 + jnp.asarray(tableau.b_sol[:stages]) @ k
+    return y1, dict(y0=y0, y1=y1, k=k) if dense else None
 
 
 @eqx.filter_custom_vjp
@@ -122,7 +139,11 @@ def _stored_fwd(perturbed, diff, settings, max_steps):
 
 def _stored_bwd(residuals, cotangents, perturbed, diff, settings, max_steps):
     """Reverse over the accepted steps: λ_n = (∂y_{n+1}/∂y_n)ᵀ λ_{n+1} + the outputs'
-    cotangents in step n, with the parameters' cotangents summed along the way."""
+    cotangents in step n, and the parameters' p̄ = Σ_n (∂y_{n+1}/∂p)ᵀ λ_{n+1}.
+
+    The recursion for λ is sequential; the parameters' terms are not, so they are taken
+    ``CHUNK`` steps at a time under ``vmap``: per step they are a long chain of scalar
+    operations (geometry, contact integrals), which cost 2–3× the λ recursion one by one."""
     del perturbed
     times, checkpoints, accepted, stride = residuals
     ys_bar = cotangents[0]
@@ -133,16 +154,17 @@ def _stored_bwd(residuals, cotangents, perturbed, diff, settings, max_steps):
     solver = SOLVERS[settings.solver]()
     term = _term(settings.coupling)
     per_segment = math.ceil(max_steps / checkpoints.shape[0])  # the largest stride
+    y_zero = jnp.zeros(checkpoints.shape[1])
 
-    def step(n, y, p, dense=True):
-        return rk_step(solver, term.vector_field, times[n], times[n + 1], y, eqx.combine(p, static), dense)
+    def step(n, y, p, dense=True, unroll=True):
+        return rk_step(solver, term.vector_field, times[n], times[n + 1], y, eqx.combine(p, static),
+                       dense, unroll)
 
-    def outputs_in(n, dense, carry):
+    def outputs_in(n, dense, j, ts_bar):
         """Add the cotangents of the outputs in step n (after its start, or all
         that are left at the first step) to those of its dense information and of ts."""
         def inside(c):
-            j = c[0]
-            return (j >= 0) & ((ts[jnp.maximum(j, 0)] > times[n]) | (n == 0))
+            return (c[0] >= 0) & ((ts[jnp.maximum(c[0], 0)] > times[n]) | (n == 0))
 
         def interpolation(d, t):
             return solver.interpolation_cls(t0=times[n], t1=times[n + 1], **d).evaluate(t)
@@ -152,35 +174,49 @@ def _stored_bwd(residuals, cotangents, perturbed, diff, settings, max_steps):
             d_bar, t_bar = jax.vjp(interpolation, dense, ts[j])[1](ys_bar[j])
             return j - 1, jax.tree.map(jnp.add, dense_bar, d_bar), ts_bar.at[j].set(t_bar)
 
-        return jax.lax.while_loop(inside, add, (carry[0], jax.tree.map(jnp.zeros_like, dense), carry[1]))
+        return jax.lax.while_loop(inside, add, (j, jax.tree.map(jnp.zeros_like, dense), ts_bar))
 
-    def back_step(n, y, c, outputs: bool):
-        j, lam, p_bar, ts_bar = c
-        if outputs:
-            (_, dense), vjp = jax.vjp(lambda y, p: step(n, y, p), y, params)
-            j, dense_bar, ts_bar = outputs_in(n, dense, (j, ts_bar))
-            y_bar, p_step = vjp((lam, dense_bar))
-        else:  # a settling step: no outputs, so no dense information (one stage fewer)
-            y_bar, p_step = jax.vjp(lambda y, p: step(n, y, p, False)[0], y, params)[1](lam)
-        return j, y_bar, jax.tree.map(jnp.add, p_bar, p_step), ts_bar
-
-    def back(c, outputs: bool):
-        n, states, rest = c[0], c[1], c[2:]
-        # Segment m holds steps m·stride … m·stride + stride − 1 from checkpoint m: on
-        # reaching its last step, recompute the states of the others.
+    def state(n, states):
+        """y_n, from checkpoint m = n // stride: on reaching the last step of segment m,
+        recompute the states of the others."""
         m, i = n // stride, n % stride
         refill = (i == stride - 1) | (n == accepted - 1)
         states = states.at[0].set(jnp.where(refill, checkpoints[m], states[0]))
         states = jax.lax.fori_loop(
             1, jnp.where(refill, i + 1, 1),
-            lambda k, s: s.at[k].set(step(m * stride + k - 1, s[k - 1], params, False)[0]), states)
-        return (n - 1, states) + back_step(n, states[i], rest, outputs)
+            lambda k, s: s.at[k].set(step(m * stride + k - 1, s[k - 1], params, False, False)[0]), states)
+        return states[i], states
+
+    def back(c, top):
+        """One step back (n → n − 1), recording what its parameters' term needs."""
+        n, states, j, lam, ts_bar, record = c
+        y, states = state(n, states)
+        (_, dense), vjp = jax.vjp(lambda y: step(n, y, params), y)
+        j, dense_bar, ts_bar = outputs_in(n, dense, j, ts_bar)
+        (y_bar,) = vjp((lam, dense_bar))
+        record = jax.tree.map(lambda r, v: r.at[top - n].set(v), record, (n, y, lam, dense_bar))
+        return n - 1, states, j, y_bar, ts_bar, record
+
+    def parameter_terms(record):
+        def one(n, y, lam, dense_bar):
+            return jax.vjp(lambda p: step(n, y, p, unroll=False), params)[1]((lam, dense_bar))[0]
+
+        return jax.tree.map(lambda x: x.sum(0), jax.vmap(one)(*record))
+
+    # Unused rows of a chunk stay at step 0 from rest with zero cotangents: they add 0.
+    dense = jax.eval_shape(lambda: step(0, y_zero, params)[1])
+    empty = jax.tree.map(lambda x: jnp.zeros((CHUNK,) + x.shape, x.dtype),
+                         (jnp.zeros((), int), y_zero, y_zero, dense))
+
+    def chunk(c):
+        top, p_bar = c[0], c[-1]
+        *c, record = jax.lax.while_loop(lambda c: (c[0] > top - CHUNK) & (c[0] >= 0), lambda c: back(c, top),
+                                        (*c[:-1], empty))
+        return (*c, jax.tree.map(jnp.add, p_bar, parameter_terms(record)))
 
     start = (accepted - 1, jnp.zeros((per_segment,) + checkpoints.shape[1:]), ts.shape[0] - 1,
-             jnp.zeros(checkpoints.shape[1]), jax.tree.map(jnp.zeros_like, params), jnp.zeros_like(ts))
-    settling = jnp.sum(times[1:] < ts[0])  # the steps that end before the first output
-    carry = jax.lax.while_loop(lambda c: c[0] >= settling, functools.partial(back, outputs=True), start)
-    *_, p_bar, ts_bar = jax.lax.while_loop(lambda c: c[0] >= 0, functools.partial(back, outputs=False), carry)
+             y_zero, jnp.zeros_like(ts), jax.tree.map(jnp.zeros_like, params))
+    *_, ts_bar, p_bar = jax.lax.while_loop(lambda c: c[0] >= 0, chunk, start)
     return p_bar, ts_bar
 
 

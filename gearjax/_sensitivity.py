@@ -1,12 +1,14 @@
 """Design sensitivities: exact d(response)/d(parameter) of the steady-state dynamics by
 reverse-mode autodiff through the time integration.
 
-**The adjoint.** ``jax.grad`` differentiates the discretised solve (diffrax's
-``RecursiveCheckpointAdjoint``): the gradient is exact for the computed response, which
-is what finite differences of ``gearjax simulate`` see. Its cost does not grow with the
-number of parameters — on ``yu2017`` at 420 rpm ~5–6 forward solves for any count
+**The adjoint.** ``jax.grad`` differentiates the discretised solve: the gradient is exact
+for the computed response, which is what finite differences of ``gearjax simulate`` see.
+The default, ``Settings(adjoint="stored")``, is a discrete adjoint over the solve's
+accepted steps (``gearjax._integrate``); it gives diffrax's ``RecursiveCheckpointAdjoint``
+gradient (``adjoint="recursive"``) to round-off in less time. Its cost does not grow
+with the number of parameters — on ``yu2017`` at 420 rpm ~4 forward solves for any count
 (``benchmarks/gradients.py``), where forward mode (``Settings(adjoint="forward")``)
-costs about one solve per parameter and wins only below ~5 of them. The continuous
+costs about one solve per parameter and wins only below ~4 of them. The continuous
 adjoint (``BacksolveAdjoint``) is ruled out: it re-integrates the damped state backwards
 in time, where the damped modes grow, over a settling time of many decay constants.
 
