@@ -7,15 +7,17 @@ and returns the state at the output times. How ``jax.grad`` goes through it is
 - "stored" (the default): a discrete adjoint over the accepted steps. The forward pass
   is the same diffrax solve, which also keeps the state at each accepted step. The
   backward pass walks those steps in reverse and takes each step's vector-Jacobian
-  product once, through that step recomputed by ``rk_step``. An output's cotangent
-  enters through the vjp of the solver's dense interpolation, in the step that holds it.
-  The step sizes are frozen, as in diffrax's own adjoint, so the gradients are the same
-  to round-off (``tests/test_sensitivity.py``). It costs about 4 forward solves where
-  "recursive" costs 5–6 (``benchmarks/gradients.py``): no step-size controller, no
-  rejected steps and no checkpoint bookkeeping on the way back, and the Runge–Kutta
-  stages are unrolled. Memory: at most ``STORED`` states of 2n floats, plus the times
-  of all steps (``max_steps`` floats). A run with more accepted steps keeps every s-th
-  state (s = ⌈accepted/STORED⌉) and recomputes the s − 1 in between on the way back.
+  product once, through that step rebuilt by ``rk_step``; an output's cotangent enters
+  through the vjp of the solver's dense interpolation, in the step that holds it. The
+  step sizes are frozen, as in diffrax's own adjoint, so the gradients are the same to
+  round-off (``tests/test_integrate.py``). On yu2017 it costs about 4 forward solves
+  where "recursive" costs 5–7 (``benchmarks/gradients.py``): no step-size controller and
+  no rejected steps on the way back, unrolled Runge–Kutta stages for the sequential
+  recursion, and the parameters' share, taken ``CHUNK`` steps at a time under ``vmap``.
+  Memory: at most ``STORED`` states of 2n floats, plus the times of all steps
+  (``max_steps`` floats). A run with more accepted steps keeps every s-th state
+  (s = ⌈accepted/STORED⌉) and recomputes the s − 1 in between on the way back. While it
+  runs, the forward pass holds diffrax's buffer of every step (``max_steps`` states).
 - "recursive": diffrax's ``RecursiveCheckpointAdjoint``, reverse mode through diffrax's
   own loop, replayed from up to ``STORED`` checkpoints.
 - "forward": diffrax's ``ForwardMode``, for ``jax.jvp``/``jacfwd`` only (the stored
@@ -37,7 +39,7 @@ from ._dynamics import acceleration
 SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
 ADJOINTS = ("stored", "recursive", "forward")
 STORED = 20_000  # yu2017 at 420 rpm takes 10 400 accepted steps (12 000 with rejections)
-CHUNK = 128
+CHUNK = 128  # steps per vmapped batch of parameter cotangents
 
 
 def vector_field(t, y, reduced, coupling: str):
