@@ -63,6 +63,12 @@ def _diffeqsolve(reduced, ts, settings, max_steps: int, saveat,
         stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol))
 
 
+def _result(solution):
+    """(states at the output times, diffrax result code, steps taken with rejections)."""
+    ys = solution.ys[0] if isinstance(solution.ys, (list, tuple)) else solution.ys  # SubSaveAt first
+    return ys, solution.result._value, solution.stats["num_steps"]
+
+
 def _diffrax_adjoint(kind: str, max_steps: int):
     """``STORED`` checkpoints: at least one per step of a typical run, so each step is
     recomputed once on the way back; diffrax's default, ~√(2·max_steps) (780 for
@@ -76,15 +82,14 @@ def integrate(reduced, ts, settings, max_steps: int):
     """(states at ``ts`` (time × 2n), diffrax result code, steps taken with rejections)."""
     if settings.adjoint == "stored":
         return _stored((reduced, ts), settings, max_steps)
-    solution = _diffeqsolve(reduced, ts, settings, max_steps, diffrax.SaveAt(ts=ts),
-                            _diffrax_adjoint(settings.adjoint, max_steps))
-    return solution.ys, solution.result._value, solution.stats["num_steps"]
+    return _result(_diffeqsolve(reduced, ts, settings, max_steps, diffrax.SaveAt(ts=ts),
+                                _diffrax_adjoint(settings.adjoint, max_steps)))
 
 
 def rk_step(solver, field, t0, t1, y0, args, dense: bool = True, unroll: bool = True):
     """One step of ``solver`` from (t0, y0) to t1: (y1, the dense information its
     interpolation takes, or None without ``dense``), the same numbers as diffrax's
-    ``solver.step`` (``tests/test_sensitivity.py``).
+    ``solver.step`` (``tests/test_integrate.py``).
 
     An explicit Runge–Kutta solver is built from its own Butcher tableau (k_i = h·f_i,
     diffrax's convention). Unrolled, its stages differentiate about twice as fast as
@@ -121,8 +126,7 @@ def rk_step(solver, field, t0, t1, y0, args, dense: bool = True, unroll: bool = 
 @eqx.filter_custom_vjp
 def _stored(diff, settings, max_steps):
     reduced, ts = diff
-    solution = _diffeqsolve(reduced, ts, settings, max_steps, diffrax.SaveAt(ts=ts))
-    return solution.ys, solution.result._value, solution.stats["num_steps"]
+    return _result(_diffeqsolve(reduced, ts, settings, max_steps, diffrax.SaveAt(ts=ts)))
 
 
 def _stored_fwd(perturbed, diff, settings, max_steps):
@@ -130,13 +134,12 @@ def _stored_fwd(perturbed, diff, settings, max_steps):
     reduced, ts = diff
     saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t0=True, steps=True)])
     solution = _diffeqsolve(reduced, ts, settings, max_steps, saveat)
-    (ys, states), (_, times) = solution.ys, solution.ts
+    states, times = solution.ys[1], solution.ts[1]
     accepted = solution.stats["num_accepted_steps"]
     keep = min(max_steps + 1, STORED)
     stride = jnp.maximum(1, -(-accepted // keep))
     checkpoints = states[jnp.minimum(jnp.arange(keep) * stride, max_steps)]
-    out = (ys, solution.result._value, solution.stats["num_steps"])
-    return out, (times, checkpoints, accepted, stride)
+    return _result(solution), (times, checkpoints, accepted, stride)
 
 
 def _stored_bwd(residuals, cotangents, perturbed, diff, settings, max_steps):
