@@ -71,7 +71,7 @@ def central_differences(value, x, steps):
         e = np.zeros(len(x))
         e[i] = h
         (up, s_up), (down, s_down) = value(jnp.asarray(x + e)), value(jnp.asarray(x - e))
-        check_status(np.array([s_up, s_down]), 0, f"the finite difference in parameter {i}")
+        check_status(np.array([s_up, s_down]), f"the finite difference in parameter {i}")
         grad[i] = (float(up) - float(down)) / (2 * h)
     return grad
 
@@ -105,13 +105,13 @@ def main():
           f"{c_rec:.1f} (recursive checkpoints), forward-mode Jacobian {c_jac:.1f}")
 
     t_solve, (value, status) = best_time(lambda: solve_exe(xj), args.repeats)
-    check_status(status, 0, f"{args.rpm:g} rpm")
+    check_status(status, f"{args.rpm:g} rpm")
     t_grad, ((_, status), g_rev) = best_time(lambda: grad_exe(xj), args.repeats)
-    check_status(status, 0, "the reverse-mode gradient")
+    check_status(status, "the reverse-mode gradient")
     t_rec, ((_, status), g_rec) = best_time(lambda: rec_exe(xj), args.repeats)
-    check_status(status, 0, "the reverse-mode gradient by recursive checkpoints")
+    check_status(status, "the reverse-mode gradient by recursive checkpoints")
     t_jac, (g_fwd, (_, status)) = best_time(lambda: jac_exe(xj), args.repeats)
-    check_status(status, 0, "the forward-mode Jacobian")
+    check_status(status, "the forward-mode Jacobian")
     steps = args.fd_step * np.where(x != 0, np.abs(x), 1.0)
     t_fd, g_fd = best_time(lambda: central_differences(solve_exe, x, steps), args.repeats)
     g_rev, g_rec, g_fwd = np.asarray(g_rev), np.asarray(g_rec), np.asarray(g_fwd)

@@ -429,7 +429,7 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
         minimum = minimise(_normalised_loss(evaluate, b, n * scale), b.to_z(b.start), steps=steps,
                            method="lbfgs", noise=10 * s.settings.rtol, floor=s.settings.rtol ** 2)
         if minimum is None:
-            check_status(1, 0, f"the start {dict(zip(names, x0.tolist()))}")
+            check_status(1, f"the start {dict(zip(names, x0.tolist()))}")
         x = _wrap_phases(names, minimum.aux[0], bounds)
         outcomes.append({"start": dict(zip(names, map(float, x0))),
                          "estimate": dict(zip(names, map(float, x))), "loss": minimum.loss,

@@ -155,7 +155,7 @@ def descend(value_and_grad, z0, *, steps: int, learning_rate: float, tol: float,
     def evaluate(z):
         k = next(step)
         (value, status), grad = jax.device_get(value_and_grad(z))
-        check_status(status, 0, f"optimisation step {k}")
+        check_status(status, f"optimisation step {k}")
         if not np.all(np.isfinite(grad)):
             raise IntegrationError(f"optimisation step {k}: the gradient is not finite ({grad.tolist()})")
         return float(value), grad, None

@@ -86,7 +86,7 @@ def sensitivity(system, names, rpm=None, *, response: str = "dte_rms", reduce: s
     subject = study(system, names, rpm, response=response, reduce=reduce, coupling=coupling, **options)
     x0 = subject.nominal()
     (value, status), grad = jax.device_get(value_and_grad(subject)(jnp.asarray(x0)))
-    check_status(status, 0, f"the {response} response")
+    check_status(status, f"the {response} response")
     per_unit = np.asarray(grad, float)
     per_si = per_unit / subject.to_si()
     return Sensitivity(

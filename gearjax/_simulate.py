@@ -272,7 +272,7 @@ def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> flo
 _solve_jit = jax.jit(solve, static_argnums=(1, 2))
 
 
-def check_status(status, steps, what: str):
+def check_status(status, what: str):
     """Raise ``IntegrationError`` for any failed run; ``what`` names the runs."""
     status = np.atleast_1d(np.asarray(status))
     if np.any(status != 0):
@@ -442,7 +442,7 @@ def simulate(system, *, rpm=None, torque=None, settings: Settings | None = None,
         system = eqx.tree_at(lambda s: s.torque, system, jnp.asarray(torque, dtype=float))
     run = plan(system, settings)
     out = jax.device_get(_solve_jit(system, settings, run))
-    check_status(out["status"], out["steps"], f"{rad_per_s_to_rpm(float(system.speed)):g} rpm")
+    check_status(out["status"], f"{rad_per_s_to_rpm(float(system.speed)):g} rpm")
     return Response(
         rpm=rad_per_s_to_rpm(float(system.speed)),
         time=out["time"], dte=out["dte"], dte_transverse=out["dte_transverse"],

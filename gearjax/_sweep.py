@@ -50,7 +50,7 @@ def run_designs(systems, *, coupling: str = "full", **options) -> dict:
     check_dynamics_memory(systems[0], runs=len(systems), designs=len(systems))
     run = plan_common(systems, settings)
     stats = jax.device_get(_designs_jit(stack(systems), settings, run))
-    check_status(stats["status"], stats["steps"], f"{coupling} coupling designs")
+    check_status(stats["status"], f"{coupling} coupling designs")
     return stats
 
 
@@ -160,7 +160,7 @@ def _run(system, speeds, settings, chunk, progress):
         pieces.append({k: np.asarray(v)[: len(part)] for k, v in stats.items()})
         progress_bar(min(start + chunk, len(speeds)), len(speeds), progress)
     stats = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
-    check_status(stats["status"], stats["steps"], f"{settings.coupling} coupling")
+    check_status(stats["status"], f"{settings.coupling} coupling")
     return stats, run
 
 
