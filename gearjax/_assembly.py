@@ -8,6 +8,7 @@ the dynamics multiplies the same vectors.
 
 from __future__ import annotations
 
+import math
 import os
 
 import equinox as eqx
@@ -95,6 +96,41 @@ def pair_state(system, pair):
     """Geometry, rotation sense and global DOF of a pair: what the mesh stages need."""
     rotation = pair_rotation(system, pair)
     return pair_geometry(pair, rotation), rotation, pair_dofs(system, pair)
+
+
+def geometry_summary(system) -> dict:
+    """Geometry of the first pair (SI lengths, degrees) and its mean mesh stiffness."""
+    from ._validation import ModelError
+
+    if not system.pairs:
+        raise ModelError("the model has no gear pair")
+    pair = system.pairs[0]
+    g, rotation, _ = pair_state(system, pair)
+
+    def floats(x):
+        return [float(v) for v in np.atleast_1d(np.asarray(x))]
+
+    speed = abs(float(system.shaft_speeds()[system.disks[pair.driving].shaft]))
+    return {
+        "pair": pair.name,
+        "teeth": [int(round(z)) for z in floats(pair.teeth)],
+        "contact_ratio_transverse": float(g.contact_ratio_transverse),
+        "contact_ratio_overlap": float(g.contact_ratio_overlap),
+        "contact_ratio_total": float(g.contact_ratio_total),
+        "pitch_radii_m": floats(g.pitch_radii),
+        "base_radii_m": floats(g.base_radii),
+        "tip_radii_m": floats(g.tip_radii),
+        "centre_distance_m": float(g.centre_distance),
+        "normal_module_m": float(g.normal_module),
+        "base_pitch_m": float(g.base_pitch),
+        "line_of_action_m": float(g.line_of_action),
+        "active_path_m": [float(g.active_start), float(g.active_end)],
+        "base_helix_angle_deg": math.degrees(float(g.base_helix_angle)),
+        "plane_of_action_angle_deg": math.degrees(float(g.plane_of_action_angle)),
+        "rotation": "+z" if rotation == 1 else "-z",
+        "mean_mesh_stiffness_n_per_m": float(mean_mesh_stiffness(pair, g)),
+        "mesh_frequency_hz": float(pair.teeth[0]) * speed / (2 * math.pi),
+    }
 
 
 def bearing_xy_dofs(system) -> np.ndarray:

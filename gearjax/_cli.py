@@ -460,43 +460,6 @@ def _campbell(args) -> None:
         print(_campbell_table(uncoupled, "without mesh (kg = k0 = 0)"))
 
 
-def geometry_summary(system) -> dict:
-    """Geometry of the first pair (SI lengths, degrees) and its mean mesh stiffness."""
-    import numpy as np
-
-    from ._assembly import mean_mesh_stiffness, pair_state
-
-    if not system.pairs:
-        raise ModelError("the model has no gear pair")
-    pair = system.pairs[0]
-    g, rotation, _ = pair_state(system, pair)
-
-    def floats(x):
-        return [float(v) for v in np.atleast_1d(np.asarray(x))]
-
-    speed = abs(float(system.shaft_speeds()[system.disks[pair.driving].shaft]))
-    return {
-        "pair": pair.name,
-        "teeth": [int(round(z)) for z in floats(pair.teeth)],
-        "contact_ratio_transverse": float(g.contact_ratio_transverse),
-        "contact_ratio_overlap": float(g.contact_ratio_overlap),
-        "contact_ratio_total": float(g.contact_ratio_total),
-        "pitch_radii_m": floats(g.pitch_radii),
-        "base_radii_m": floats(g.base_radii),
-        "tip_radii_m": floats(g.tip_radii),
-        "centre_distance_m": float(g.centre_distance),
-        "normal_module_m": float(g.normal_module),
-        "base_pitch_m": float(g.base_pitch),
-        "line_of_action_m": float(g.line_of_action),
-        "active_path_m": [float(g.active_start), float(g.active_end)],
-        "base_helix_angle_deg": math.degrees(float(g.base_helix_angle)),
-        "plane_of_action_angle_deg": math.degrees(float(g.plane_of_action_angle)),
-        "rotation": "+z" if rotation == 1 else "-z",
-        "mean_mesh_stiffness_n_per_m": float(mean_mesh_stiffness(pair, g)),
-        "mesh_frequency_hz": float(pair.teeth[0]) * speed / (2 * math.pi),
-    }
-
-
 _GEOMETRY_ROWS = (
     ("teeth", "Z1, Z2", ""), ("contact_ratio_transverse", "transverse contact ratio εα", ""),
     ("contact_ratio_overlap", "overlap ratio εβ", ""), ("contact_ratio_total", "total contact ratio ε", ""),
@@ -514,6 +477,8 @@ _GEOMETRY_ROWS = (
 
 
 def _geometry(args) -> None:
+    from ._assembly import geometry_summary
+
     info = geometry_summary(_load(args))
     if args.json:
         _emit({"model": args.model, **info})
