@@ -16,9 +16,6 @@ from ._assembly import assemble as assemble
 from ._dynamics import acceleration as acceleration  # noqa: E402
 from ._dynamics import mesh_state as mesh_state
 from ._dynamics import reduce as reduce
-from ._errors import HarmonicProfile as HarmonicProfile  # noqa: E402
-from ._errors import ProfileTable as ProfileTable
-from ._errors import TipRelief as TipRelief
 from ._fit import FitResult as FitResult  # noqa: E402
 from ._fit import fit as fit
 from ._fit import read_measurement as read_measurement
@@ -46,6 +43,9 @@ from ._model import Shaft as Shaft
 from ._model import System as System
 from ._optimise import OptimisationResult as OptimisationResult  # noqa: E402
 from ._optimise import optimise as optimise
+from ._profiles import HarmonicProfile as HarmonicProfile  # noqa: E402
+from ._profiles import ProfileTable as ProfileTable
+from ._profiles import TipRelief as TipRelief
 from ._sensitivity import Sensitivity as Sensitivity  # noqa: E402
 from ._sensitivity import sensitivity as sensitivity
 from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402

@@ -74,7 +74,7 @@ def contact_integrals(xi, pair, geometry, misalignment):
 
     Each line's part inside the active zone is z ∈ [z_lo, z_hi] at s = lead − slope·z;
     dℓ = dz / cos βb. Profile errors are functions of s and integrate themselves
-    (``_errors``: closed form, or the midpoint rule between kinks); misalignment is
+    (``_profiles``: closed form, or the midpoint rule between kinks); misalignment is
     affine in the contact point (``misalignment_coefficients``, u = active_start + s,
     w = z − b/2), so the midpoint rule is exact for it. Divided by L(ξ) the integral is
     the contact-length-weighted mean ē of Eq. 25.

@@ -13,8 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _units
-from ._errors import HarmonicProfile
+from ._profiles import HarmonicProfile
 from ._schema import (
     ADDENDUM_REFERENCE,
     BEARING,
@@ -29,13 +28,13 @@ from ._schema import (
     SHEAR_FORMS,
     STIFFNESS_MODELS,
     SYSTEM,
+    check_key,
 )
-from ._units import m_to_mm, si_unit
+from ._units import m_to_mm
 from ._validation import (
     ModelError,
     _is_concrete,
     check_index,
-    check_range,
     check_shape,
     deg,
 )
@@ -68,25 +67,6 @@ MAX_CONTACT_RATIO = 4.0                   # transverse
 
 def _f(x):
     return jnp.asarray(x, dtype=float)
-
-
-def _leaf_unit(component, attr: str) -> str:
-    """The SI unit(s) of a leaf: those of the keys that fill it ("N/m or N m/rad")."""
-    units = [si_unit(_units.unit(q.key)) for q in component.quantities if q.attr == attr]
-    return " or ".join(dict.fromkeys(u for u in units if u))
-
-
-def check_key(where: str, module, component, key: str, *, sign=True, plausible=True, unit=None):
-    """The ranges that the schema declares for ``key`` (its sign rule, then its plausible
-    range with the reason), checked in SI on the leaf of ``module`` that the key fills."""
-    q = component[key]
-    name, value = f"{where}.{q.attr}", getattr(module, q.attr)
-    unit = _leaf_unit(component, q.attr) if unit is None else unit
-    if sign:
-        lo, hi, lo_open, hi_open = component.si_range(key)
-        check_range(name, value, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit)
-    if plausible and q.plausible is not None:
-        check_range(name, value, *component.si_plausible(key), unit=unit, why=q.why)
 
 
 def _check_choices(name: str, values: tuple, choices: tuple, count: int):

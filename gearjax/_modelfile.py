@@ -17,9 +17,9 @@ import numpy as np
 import tomli_w
 
 from . import _schema as S
-from ._errors import HarmonicProfile, ProfileTable, TipRelief
 from ._geometry import gear_blank_inertia
 from ._model import Bearing, Damping, Disk, GearPair, Shaft, System
+from ._profiles import HarmonicProfile, ProfileTable, TipRelief
 from ._schema import FILE_KEYS, PROFILE_SHAPES, REQUIRED
 from ._units import MM, MM_PER_M
 from ._validation import ModelError, check_range

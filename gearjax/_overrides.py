@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _schema as S
-from ._errors import HarmonicProfile
+from ._profiles import HarmonicProfile
 from ._units import shown, unit
 from ._validation import ModelError, RangeError, _describe, _is_concrete
 

@@ -8,7 +8,8 @@ model attribute (SI leaf, first index) it maps to. From these declarations deriv
 - the model-file reader and its messages (``_modelfile``), in the key's unit;
 - the writer (``_modelfile.model_to_toml``);
 - the ``--set`` names (``_overrides``), from each component's ``overrides``;
-- the ranges that the model constructors check in SI (``si_range``, ``si_plausible``);
+- the ranges that the model constructors and the profile-error shapes check in SI
+  (``check_key``, from ``si_range`` and ``si_plausible``);
 - the key tables of docs/model-files.md (``python -m gearjax._schema --write``).
 """
 
@@ -20,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from . import _units
-from ._validation import _describe
+from ._validation import _describe, check_range
 
 REQUIRED = object()  # a key without a default
 
@@ -123,6 +124,25 @@ class Component:
 
 def _scaled(bound, factor):
     return None if bound is None else bound * factor
+
+
+def _leaf_unit(component, attr: str) -> str:
+    """The SI unit(s) of a leaf: those of the keys that fill it ("N/m or N m/rad")."""
+    units = [_units.si_unit(_units.unit(q.key)) for q in component.quantities if q.attr == attr]
+    return " or ".join(dict.fromkeys(u for u in units if u))
+
+
+def check_key(where: str, module, component, key: str, *, sign=True, plausible=True, unit=None):
+    """The ranges that the schema declares for ``key`` (its sign rule, then its plausible
+    range with the reason), checked in SI on the leaf of ``module`` that the key fills."""
+    q = component[key]
+    name, value = f"{where}.{q.attr}", getattr(module, q.attr)
+    unit = _leaf_unit(component, q.attr) if unit is None else unit
+    if sign:
+        lo, hi, lo_open, hi_open = component.si_range(key)
+        check_range(name, value, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit)
+    if plausible and q.plausible is not None:
+        check_range(name, value, *component.si_plausible(key), unit=unit, why=q.why)
 
 
 def _number(key, doc, default=REQUIRED, **kw):
@@ -344,7 +364,7 @@ PROFILE_FORMS = ("profile", "transmission")
 PROFILE = Component("profile_error", "`[pair.driving_profile_error]`, `[pair.driven_profile_error]`",
                     "A profile-error table, written after its `[[pair]]`, has a `shape` and that shape's "
                     "keys only\n(another key is an error listing the valid ones). Positions are along the "
-                    "line of action from\nthe start of the active path of contact (gearjax/_errors.py,\n"
+                    "line of action from\nthe start of the active path of contact (gearjax/_profiles.py,\n"
                     "[theory §8.2](theory.md#82-profile-errors-ef1-ef2)). The shape a key belongs to leads "
                     "its\nmeaning.", (
     _string("shape", "the kind of error", choices=("harmonic", "tip_relief", "table"),

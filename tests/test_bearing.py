@@ -17,8 +17,8 @@ from gearjax._dynamics import (
     reduce,
     static_load,
 )
-from gearjax._errors import HarmonicProfile
 from gearjax._mesh import local_frame
+from gearjax._profiles import HarmonicProfile
 from gearjax._simulate import simulate
 from gearjax._validation import ModelError
 

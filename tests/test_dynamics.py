@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 
 import gearjax as gj
 from gearjax._dynamics import acceleration, mode_count, reduce, static_load
-from gearjax._errors import HarmonicProfile
+from gearjax._profiles import HarmonicProfile
 from gearjax._simulate import IntegrationError, simulate
 
 STEEL = dict(youngs_modulus=206e9, poisson_ratio=0.3, density=7850.0)

@@ -6,6 +6,8 @@ transverse position s [m] on the line of action, measured from the start of
 the active path of contact (s = 0 where the driven tip circle cuts the line of
 action, s = εα·pbt where the driving one does). Each shape is an equinox
 module whose floats are differentiable leaves.
+Their ranges are those that the schema declares for the profile-error keys
+(``_schema.PROFILE``), checked in SI.
 
 Each shape also integrates itself exactly along contact lines (``line_integral``): a
 line with leading end at ``lead`` sits at s = lead − slope·z across the face, so a
@@ -21,7 +23,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._validation import ModelError, check_increasing, check_nonnegative, check_range, check_shape, is_zero
+from ._schema import PROFILE, PROFILE_FORMS, check_key
+from ._validation import ModelError, check_increasing, check_shape, is_zero
 
 
 def _f(x):
@@ -61,12 +64,13 @@ class HarmonicProfile(eqx.Module):
     form: str = eqx.field(static=True, default="profile")
 
     def __check_init__(self):
-        check_nonnegative("profile_error.amplitude", self.amplitude, "m")
-        check_range("profile_error.phase", self.phase, unit="rad")
-        if self.form not in ("profile", "transmission"):
-            raise ModelError(f"profile_error.form = {self.form!r}; valid values: profile, transmission")
-        if not isinstance(self.order, int) or self.order < 1:
-            raise ModelError(f"profile_error.order = {self.order!r}; valid range: integer >= 1")
+        check_key("profile_error", self, PROFILE, "amplitude_um")
+        check_key("profile_error", self, PROFILE, "phase_deg")
+        if self.form not in PROFILE_FORMS:
+            raise ModelError(f"profile_error.form = {self.form!r}; valid values: {', '.join(PROFILE_FORMS)}")
+        lowest = PROFILE["order"].lo
+        if not isinstance(self.order, int) or self.order < lowest:
+            raise ModelError(f"profile_error.order = {self.order!r}; valid range: integer >= {lowest:g}")
 
     def __call__(self, s, base_pitch, active_length):
         if self.form == "transmission":
@@ -104,8 +108,8 @@ class TipRelief(eqx.Module):
     gear: int = eqx.field(static=True, default=1)
 
     def __check_init__(self):
-        check_nonnegative("tip_relief.depth", self.depth, "m")
-        check_range("tip_relief.length", self.length, 0.0, lo_open=True, unit="m")
+        check_key("tip_relief", self, PROFILE, "depth_um")
+        check_key("tip_relief", self, PROFILE, "length_mm")
         if self.gear not in (1, 2):
             raise ModelError(f"tip_relief.gear = {self.gear!r}; valid values: 1, 2")
 
@@ -137,8 +141,8 @@ class ProfileTable(eqx.Module):
         check_shape("profile_table.deviation", self.deviation, n)
         if len(n) != 1 or n[0] < 2:
             raise ModelError(f"profile_table.position has shape {n}; needs at least 2 points")
-        check_range("profile_table.position", self.position, unit="m")
-        check_range("profile_table.deviation", self.deviation, unit="m")
+        check_key("profile_table", self, PROFILE, "position_mm")
+        check_key("profile_table", self, PROFILE, "deviation_um")
         check_increasing("profile_table.position", self.position, "m")
 
     def __call__(self, s, base_pitch, active_length):
