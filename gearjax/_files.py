@@ -7,7 +7,9 @@
 - ``check_writable``: whether an output path can be written, tried for real (a probe file
   in its folder) before a computation starts, so that a bad destination costs nothing.
 - ``write_atomic``: write through a temporary file in the same folder and ``os.replace``,
-  so that a failed or killed write leaves the old file (or none), never a partial one.
+  so that a failed or killed write leaves the old file (or none), never a partial one. The
+  temporary file has a fresh hidden name, or a fixed one (``NAME.tmp``) for a caller that
+  finds and removes a killed run's leftovers by name (the grid's chunk folder).
 - ``write_or_rescue``: ``write_atomic``, and when that fails anyway (the disk filled up,
   the folder went away), the same content to a new file in the system's temporary folder;
   ``OutputError`` says where it went.
@@ -56,7 +58,10 @@ def _in_place(target: Path) -> bool:
     return target.exists() and not target.is_file()
 
 
-def _temporary(target: Path) -> Path:
+def _temporary(target: Path, fixed: bool = False) -> Path:
+    """The temporary file beside ``target``: ``.NAME.XXXXXXXX.tmp``, or ``NAME.tmp`` if ``fixed``."""
+    if fixed:
+        return target.with_name(f"{target.name}.tmp")
     return target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
 
 
@@ -95,20 +100,22 @@ def check_writable(path) -> None:
             probe.unlink()
 
 
-def write_atomic(path, write: Writer) -> None:
+def write_atomic(path, write: Writer, *, fixed_temporary: bool = False) -> None:
     """Write ``path`` by ``write(binary_file)`` via a temporary file and ``os.replace``.
 
     Raises ``OSError``; the temporary file is removed and an existing ``path`` is left as it
     was. Destinations that are not regular files are written in place (``_in_place``).
+    ``fixed_temporary``: the temporary file is ``NAME.tmp`` (``_temporary``), overwritten if a
+    killed run left one; otherwise a fresh name, created exclusively.
     """
     target = _target(path)
     if _in_place(target):
         with open(target, "wb") as f:
             write(f)
         return
-    tmp = _temporary(target)
+    tmp = _temporary(target, fixed_temporary)
     try:
-        with open(tmp, "xb") as f:
+        with open(tmp, "wb" if fixed_temporary else "xb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())

@@ -28,7 +28,6 @@ import importlib.metadata
 import io
 import itertools
 import json
-import os
 import re
 import sys
 import tempfile
@@ -40,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._files import write_atomic
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
 from ._simulate import Plan, Settings, check_dynamics_memory
@@ -192,19 +192,10 @@ def fingerprint(system, grid, rpm, coupling, settings: Settings, chunk: int) -> 
 
 
 def _write_atomic(path: Path, write):
-    """Write via a temporary file and ``os.replace``: a killed run leaves no partial file under
-    ``path``, and a failed write (a full disk) removes its temporary file."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
-        raise
+    """``_files.write_atomic`` through ``NAME.tmp``: a killed run leaves no partial file under
+    ``path`` but a temporary file that ``_OURS`` names, and a failed write (a full disk)
+    removes its temporary file."""
+    write_atomic(path, write, fixed_temporary=True)
 
 
 _OURS = re.compile(rf"({re.escape(MANIFEST)}|chunk_\d{{6,}}\.(npz|sha256))(\.tmp)?")
