@@ -3,7 +3,7 @@ the eccentricity inertial forces (docs/theory.md §7–9; Eq. 17–19, 21-d/e, 2
 
 A contact line m has its leading end (face side z = 0) at the transverse path
 position s_m = (ξ mod pbt) + m·pbt and runs across the face to s_m − b·tan|βb|
-(see ``_contact``); ξ = Rb1·|Ω1|·t is the mesh position. The active path of
+(docs/theory.md §7.2); ξ = Rb1·|Ω1|·t is the mesh position. The active path of
 contact is 0 ≤ s ≤ εα·pbt, s = 0 where the driven gear's tip circle cuts the
 line of action.
 """
@@ -39,7 +39,7 @@ def _line_fractions(xi, geometry):
     [0, 1], over which it lies in the active zone.
 
     In pitches a line sits at s = lead − εβ·z/b; 0 ≤ s ≤ εα is inside (a spur line is in
-    for 0 ≤ s < εα, as in ``_contact.contact_length``). Working in pitches and face
+    for 0 ≤ s < εα, as in docs/theory.md §7.2). Working in pitches and face
     fractions keeps the clip bounds constant: these few operations run at every solver
     stage, and their derivatives at every stage of a reverse-mode gradient.
     """

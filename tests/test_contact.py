@@ -1,4 +1,5 @@
-"""Tests for gearjax._contact: contact-line length L(xi), kg = k0 L (Eq. 27) and ISO 6336-1."""
+"""The contact-line length L(xi) of tests/contact_lines.py (the exact form against the Fourier
+series), kg = k0 L (Eq. 27), and gearjax._contact's ISO 6336-1 estimate."""
 
 import jax
 
@@ -7,19 +8,17 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from contact_lines import contact_length, contact_length_fourier, mesh_stiffness  # noqa: E402
 from scipy.integrate import quad  # noqa: E402
 from scipy.optimize import brentq  # noqa: E402
 
 from gearjax._contact import (  # noqa: E402
     N_PER_MM_UM,
-    contact_length,
-    contact_length_fourier,
     iso6336_basic_rack_factor,
     iso6336_mesh_stiffness,
     iso6336_single_pair_stiffness,
     iso6336_theoretical_single_pair_stiffness,
     k0_from_iso6336,
-    mesh_stiffness,
 )
 
 

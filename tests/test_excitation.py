@@ -3,10 +3,10 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from contact_lines import contact_length
 
 import gearjax as gj
 from gearjax._assembly import mean_mesh_stiffness
-from gearjax._contact import contact_length
 from gearjax._excitation import (
     eccentricity_deviation,
     misalignment_coefficients,
@@ -16,7 +16,7 @@ from gearjax._mesh import local_frame, structure_vector
 
 
 def contact_length_at(xi, pair, g):
-    """L(ξ) by ``_contact.contact_length``, the reference the integrals are checked against."""
+    """L(ξ) by ``contact_lines.contact_length``, the reference the integrals are checked against."""
     return contact_length(xi, eps_alpha=g.contact_ratio_transverse, eps_beta=g.contact_ratio_overlap,
                           base_pitch=g.base_pitch, face_width=pair.face_width,
                           base_helix_angle=g.base_helix_angle)
