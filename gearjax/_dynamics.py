@@ -455,6 +455,7 @@ def mesh_state(reduced: Reduced, t, theta):
     eccentricity deviation through Φi (Eq. 17–18).
     """
     system = reduced.system
+    angles = reduced.spins * t
     kgs, excitations = [], []
     for p, pair in enumerate(system.pairs):
         geometry = reduced.geometries[p]
@@ -465,15 +466,21 @@ def mesh_state(reduced: Reduced, t, theta):
             kg = reduced.mean_kg[p] + 0.0 * xi
         else:
             kg = reduced.contact_stiffness[p] * length  # k0 L(ξ), Eq. 27
-        gears = (pair.driving, pair.driven)
-        disks = [system.disks[g] for g in gears]
-        phases = jnp.stack([reduced.spins[g] * t + theta[g] + d.eccentricity_phase
-                            for g, d in zip(gears, disks)])
-        ecc = jnp.stack([d.eccentricity for d in disks])
-        mean_error = local_error + eccentricity_deviation(phases, ecc, pair, geometry)
         kgs.append(kg)
-        excitations.append(kg * mean_error)
+        excitations.append(kg * (local_error + eccentricity_mesh_error(reduced, p, angles, theta)))
     return jnp.stack(kgs), jnp.stack(excitations)
+
+
+def eccentricity_mesh_error(reduced: Reduced, p: int, angles, theta):
+    """ē_e of pair ``p`` (Eq. 17–18): its gears' eccentricities seen along the mesh normal,
+    at the disks' rotation angles Ω t (``angles``) and torsional perturbations θz."""
+    system = reduced.system
+    pair = system.pairs[p]
+    gears = (pair.driving, pair.driven)
+    disks = [system.disks[g] for g in gears]
+    phases = jnp.stack([angles[g] + theta[g] + d.eccentricity_phase for g, d in zip(gears, disks)])
+    ecc = jnp.stack([d.eccentricity for d in disks])
+    return eccentricity_deviation(phases, ecc, pair, reduced.geometries[p])
 
 
 def acceleration(reduced: Reduced, t, eta, deta, coupling: str):

@@ -42,7 +42,7 @@ import numpy as np
 from ._files import write_atomic
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
-from ._simulate import Plan, Settings, check_dynamics_memory
+from ._simulate import Plan, Settings, check_dynamics_memory, failure_reason
 from ._steady import steady_state
 from ._study import check_speeds
 from ._sweep import plan_common, progress_bar
@@ -487,9 +487,7 @@ def _failures(grid, rpm, status, output) -> str:
     shown = "; ".join(", ".join(f"{a.name}={a.values[j]:g}" for a, j in zip(grid, b[:-1]))
                       + f", {rpm[b[-1]]:g} rpm" for b in bad[:5])
     where = f"; their statistics are NaN in {output}" if output is not None else ""
-    return (f"time integration failed at {shown} ({len(bad)} of {status.size} runs{where}): diffrax "
-            f"result codes {sorted(set(status[status != 0].tolist()))}; try a larger max_steps, a "
-            "lower cutoff_hz or looser tolerances")
+    return f"at {shown} ({len(bad)} of {status.size} runs{where}): {failure_reason(status)}"
 
 
 def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, output=None,

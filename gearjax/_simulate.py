@@ -40,6 +40,7 @@ from ._dynamics import (
     reduce,
     undamped_spectrum,
 )
+from . import _harmonic as harmonic
 from ._excitation import check_line_count
 from ._integrate import ADJOINTS, SOLVERS, integrate
 from ._mesh import local_frame
@@ -61,6 +62,12 @@ class Settings:
     default), "recursive" (diffrax's ``RecursiveCheckpointAdjoint``) or "forward"
     (``ForwardMode``, for ``jax.jvp``/``jacfwd`` only); ``gearjax._integrate`` describes
     them and ``gearjax.sensitivity`` explains the choice.
+
+    ``method``: how the steady state is found — "time" (integrate the transient until it
+    has decayed, with the settings above) or "harmonic" (solve for the periodic response
+    directly by harmonic balance, ``gearjax._harmonic``; docs/theory.md §16). For
+    "harmonic": ``harmonics`` the retained mesh harmonics H (None: the rule of
+    ``harmonic_count``) and ``harmonic_tol`` the Newton residual, relative to the forcing.
     """
 
     coupling: str = "full"
@@ -74,8 +81,19 @@ class Settings:
     solver: str = "tsit5"
     max_steps: int | None = None
     adjoint: str = "stored"
+    method: str = "time"
+    harmonics: int | None = None
+    harmonic_tol: float = 1e-10
 
     def __post_init__(self):
+        if self.method not in METHODS:
+            raise ModelError(f"method = {self.method!r}; valid values: {', '.join(METHODS)}")
+        if self.harmonics is not None and (not isinstance(self.harmonics, int)
+                                           or not 1 <= self.harmonics <= MAX_HARMONICS):
+            raise ModelError(f"harmonics = {self.harmonics!r}; valid range: integer 1–"
+                             f"{MAX_HARMONICS} (or None for the automatic choice)")
+        if not (isinstance(self.harmonic_tol, (int, float)) and 1e-14 <= self.harmonic_tol <= 1e-3):
+            raise ModelError(f"harmonic_tol = {self.harmonic_tol!r}; valid range: 1e-14–1e-3")
         if self.coupling not in COUPLINGS:
             raise ModelError(f"coupling = {self.coupling!r}; valid values: {', '.join(COUPLINGS)}")
         if self.solver not in SOLVERS:
@@ -90,7 +108,12 @@ class Settings:
                 raise ModelError(f"{name} = {value!r}; valid range: integer >= 1")
 
 
+METHODS = ("time", "harmonic")
+MAX_HARMONICS = 400
+
 NON_FINITE = 99  # status of a run whose state became NaN or infinite
+UNCONVERGED = 98  # harmonic balance: the Newton residual stayed above harmonic_tol
+UNSTABLE = 97  # harmonic balance: a Floquet multiplier outside the unit circle
 
 
 def _driving_speed(system):
@@ -118,6 +141,7 @@ class Plan:
     revolutions: int
     samples: int
     bearing_ritz: bool = False
+    grid: harmonic.Grid | None = None
 
 
 def _outputs(reduced, ts, eta, deta):
@@ -153,6 +177,8 @@ def solve(system, settings: Settings, run: Plan):
 
     jit/vmap/grad-able in ``system`` (its speed, torque and every float leaf).
     """
+    if settings.method == "harmonic":
+        return _solve_harmonic(system, settings, run)
     reduced = reduce(system, run.n_rigid, run.n_keep, run.bearing_ritz)
     omega = reduced.frequencies
     start, ts = _time_grid(system, reduced, settings, run)
@@ -162,6 +188,29 @@ def solve(system, settings: Settings, run: Plan):
     out["time"] = ts - start
     out["status"] = jnp.where((code == 0) & ~jnp.all(jnp.isfinite(ys)), NON_FINITE, code)
     out["steps"] = steps
+    return out
+
+
+def _solve_harmonic(system, settings: Settings, run: Plan):
+    """``solve`` by harmonic balance: the same histories, sampled as the time engine samples
+    them, with the Newton ``residual``, the ``floquet_max`` multiplier, the DTE's
+    ``tail_energy`` and the retained ``harmonics``."""
+    reduced = reduce(system, run.n_rigid, run.n_keep, run.bearing_ritz)
+    grid = run.grid
+    problem, x, residual, steps = harmonic.solve(reduced, grid, settings.coupling,
+                                                 settings.harmonic_tol)
+    eta, deta = harmonic.trajectory(problem, x, run.samples, run.revolutions // grid.revolutions)
+    ts = 2 * jnp.pi / _driving_speed(system) * run.revolutions * jnp.arange(run.samples) / run.samples
+    out = _outputs(reduced, ts, eta, deta)
+    out["time"] = ts
+    mu = harmonic.floquet_max(reduced, grid)
+    finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)
+    out["status"] = jnp.where(~finite, NON_FINITE, jnp.where(
+        residual > settings.harmonic_tol, UNCONVERGED,
+        jnp.where(mu > 1 + harmonic.UNSTABLE, UNSTABLE, 0)))
+    out["steps"] = steps
+    out.update(harmonics=jnp.asarray(grid.harmonics), residual=residual, floquet_max=mu,
+               tail_energy=harmonic.tail_energy(problem, x))
     return out
 
 
@@ -204,6 +253,10 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
     """
     if not system.pairs:
         raise ModelError("simulate needs at least one gear pair")
+    if settings.method == "harmonic" and len(system.pairs) > 1:
+        raise ModelError(f"method = 'harmonic' solves one gear pair; this model has "
+                         f"{len(system.pairs)} ({', '.join(p.name for p in system.pairs)}): use "
+                         "method='time'")
     speeds = np.atleast_1d(np.asarray(system.speed if speeds is None else speeds, float))
     if np.any(~np.isfinite(speeds)) or np.any(speeds <= 0):
         shown = ", ".join(f"{rad_per_s_to_rpm(w):g}" for w in speeds)
@@ -221,7 +274,12 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
     n_rigid, n_keep = mode_count(system, cutoff, survey)
     revolutions = hunting_revolutions(system) * settings.periods
     revolution = 2 * np.pi / (ratio * speeds.min())
-    decay = _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution)
+    samples = revolutions * z1 * settings.samples_per_mesh
+    decay, top = _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution)
+    if settings.method == "harmonic":
+        count = settings.harmonics or harmonic.harmonic_count(top / (2 * np.pi), z1 / revolution)
+        return Plan(n_rigid, n_keep, 0, revolutions, samples, cross_coupled(system),
+                    harmonic.grid(system, count))
     max_steps = settings.max_steps
     if max_steps is None:
         # Steps scale with the duration in periods of the highest retained mode; the
@@ -229,12 +287,12 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
         settle = max(settings.settle_revolutions * revolution, settings.settle_time_constants / decay)
         span = settle + (3 + revolutions) * revolution
         max_steps = int(min(MAX_STEPS, 200 * cutoff * span + 20_000))
-    return Plan(n_rigid, n_keep, max_steps, revolutions, revolutions * z1 * settings.samples_per_mesh,
-                cross_coupled(system))
+    return Plan(n_rigid, n_keep, max_steps, revolutions, samples, cross_coupled(system))
 
 
-def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> float:
-    """The decay rate σmin [1/s] of the settling rule, once the transient is known to die out.
+def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> tuple[float, float]:
+    """The decay rate σmin [1/s] of the settling rule, once the transient is known to die out,
+    and the highest retained natural frequency [rad/s].
 
     The run starts at rest in the static deflection and discards max(revolutions,
     6/σmin) as transient; an undamped (or negatively damped) mode that a load reaches
@@ -257,8 +315,8 @@ def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> flo
             f"integration; {hint}")
     settle = settings.settle_time_constants / float(decay)
     steps = STEPS_PER_CUTOFF_PERIOD * cutoff * settle
-    if settings.max_steps is None and settle > settings.settle_revolutions * revolution and (
-            steps > MAX_STEPS):
+    if settings.method == "time" and settings.max_steps is None and (
+            settle > settings.settle_revolutions * revolution) and steps > MAX_STEPS:
         k = int(np.argmin(np.where(zeta > UNDAMPED, zeta * omega, np.inf)))
         raise ModelError(
             f"the slowest retained mode ({omega[k] / (2 * np.pi):.4g} Hz) has damping ratio "
@@ -266,7 +324,7 @@ def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> flo
             f"revolutions) to decay to e^-{settings.settle_time_constants:g}, about {steps:.2g} "
             f"integration steps, more than the {MAX_STEPS:,} a run is given; give larger "
             f"{source}, or set max_steps")
-    return float(decay)
+    return float(decay), float(np.max(omega))
 
 
 _solve_jit = jax.jit(solve, static_argnums=(1, 2))
@@ -277,11 +335,28 @@ def check_status(status, what: str):
     status = np.atleast_1d(np.asarray(status))
     if np.any(status != 0):
         bad = np.flatnonzero(status != 0)
-        raise IntegrationError(
-            f"time integration failed for {what} (run index {bad.tolist()}): diffrax result codes "
-            f"{status[bad].tolist()} (max_steps reached, step size collapsed or non-finite state); "
-            "try a larger max_steps, a lower cutoff_hz or looser tolerances"
-        )
+        raise IntegrationError(f"{what} (run index {bad.tolist()}): {failure_reason(status[bad])}")
+
+
+def failure_reason(codes) -> str:
+    """What the status codes of failed runs say, and what to try: one clause per kind."""
+    codes = sorted({int(c) for c in np.ravel(codes) if c != 0})
+    reasons = []
+    if UNSTABLE in codes:
+        reasons.append("the periodic steady state is unstable (a Floquet multiplier |μ| > 1: a "
+                       "parametric resonance of the mesh, where the response grows or settles "
+                       "elsewhere); no steady state is reported there; try more damping or "
+                       "method='time' to see the motion")
+    if UNCONVERGED in codes:
+        reasons.append("harmonic balance did not converge (the Newton residual stayed above "
+                       "harmonic_tol); try more harmonics, a looser harmonic_tol or "
+                       "method='time'")
+    time_codes = [c for c in codes if c not in (UNSTABLE, UNCONVERGED)]
+    if time_codes:
+        reasons.append(f"time integration failed: diffrax result codes {time_codes} (max_steps "
+                       "reached, step size collapsed or non-finite state); try a larger "
+                       "max_steps, a lower cutoff_hz or looser tolerances")
+    return "; ".join(reasons)
 
 
 def contact_statistics(force) -> dict:

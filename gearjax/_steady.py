@@ -35,7 +35,12 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
         **contact_statistics(out["mesh_force"]),
         "status": out["status"],
         "steps": out["steps"],
+        # the harmonic engine's own measures (``_simulate._solve_harmonic``)
+        **{k: out[k] for k in HARMONIC if k in out},
     }
+
+
+HARMONIC = ("harmonics", "residual", "floquet_max", "tail_energy")
 
 
 def at_speed(system: System, speed: Float[ArrayLike, ""]) -> System:
