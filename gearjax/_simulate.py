@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _harmonic as harmonic
 from ._assembly import check_memory, pair_state
 from ._dynamics import (
     COUPLINGS,
@@ -40,7 +41,6 @@ from ._dynamics import (
     reduce,
     undamped_spectrum,
 )
-from . import _harmonic as harmonic
 from ._excitation import check_line_count
 from ._integrate import ADJOINTS, SOLVERS, integrate
 from ._mesh import local_frame
