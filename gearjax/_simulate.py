@@ -429,6 +429,11 @@ class Response:
     oloa: np.ndarray
     steps: int
     modes: int
+    method: str = "time"
+    harmonics: int | None = None
+    residual: float | None = None
+    floquet_max: float | None = None
+    tail_energy: float | None = None
 
     @staticmethod
     def rms(x):
@@ -451,15 +456,24 @@ class Response:
             **contact_statistics(self.mesh_force),
         }
 
+    def solver(self) -> dict:
+        """How the steady state was found: ``method`` and, for "harmonic", the retained
+        ``harmonics``, the Newton ``residual``, ``floquet_max`` and the DTE's ``tail_energy``."""
+        return {"method": self.method, "harmonics": self.harmonics, "residual": self.residual,
+                "floquet_max": self.floquet_max, "tail_energy": self.tail_energy}
+
     def to_json(self) -> dict:
-        """The statistics of ``summary``, JSON values."""
-        return self.summary()
+        """The statistics of ``summary`` and the ``solver`` measures, JSON values."""
+        return {**self.summary(), **self.solver()}
 
     def table(self, model: str, coupling: str) -> str:
         """The text ``gearjax simulate`` prints: the run and its statistics in µm and N."""
         summary = self.summary()
+        solved = (f"{self.steps} steps" if self.method == "time" else
+                  f"harmonic balance, {self.harmonics} mesh harmonics, residual "
+                  f"{self.residual:.1e}, Floquet |μ|max {self.floquet_max:.4f}")
         lines = [f"model: {model}, {summary['rpm']:g} rpm, {coupling} coupling, "
-                 f"{self.modes} retained modes, {self.steps} steps",
+                 f"{self.modes} retained modes, {solved}",
                  f"  DTE (normal, about mean)  RMS {m_to_um(summary['dte_rms_m']):.4f} µm, "
                  f"peak-to-peak {m_to_um(summary['dte_pp_m']):.4f} µm",
                  f"  mesh force                mean {summary['mesh_force_mean_n']:.2f} N, "
@@ -523,4 +537,8 @@ def simulate(system, *, rpm=None, torque=None, settings: Settings | None = None,
         time=out["time"], dte=out["dte"], dte_transverse=out["dte_transverse"],
         mesh_force=out["mesh_force"], mesh_stiffness=out["mesh_stiffness"],
         loa=out["loa"], oloa=out["oloa"], steps=int(out["steps"]), modes=run.n_keep,
+        method=settings.method,
+        **({"harmonics": int(out["harmonics"]), "residual": float(out["residual"]),
+            "floquet_max": float(out["floquet_max"]), "tail_energy": float(out["tail_energy"])}
+           if settings.method == "harmonic" else {}),
     )
