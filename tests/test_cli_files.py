@@ -184,9 +184,11 @@ def fake_response(n=16):
     summary = {"rpm": 100.0, "dte_rms_m": float("nan"), "dte_pp_m": 1e-6, "loa_rms_m": [0.0, float("inf")],
                "oloa_rms_m": [0.0, 0.0], "mesh_force_rms_n": 1.0, "mesh_force_mean_n": 2.0,
                "mesh_force_min_n": 1.0, "tension_fraction": 0.0, "contact_loss": False}
+    solver = {"method": "time", "harmonics": None, "residual": None, "floquet_max": None,
+              "tail_energy": None}
     return SimpleNamespace(time=t, dte=np.sin(t), dte_transverse=np.sin(t), mesh_force=np.cos(t),
                            mesh_stiffness=np.ones(n), loa=pair, oloa=pair, modes=4, steps=10,
-                           summary=lambda: summary)
+                           summary=lambda: summary, solver=lambda: solver, **solver)
 
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
