@@ -52,6 +52,8 @@ from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402
 from ._simulate import Response as Response  # noqa: E402
 from ._simulate import Settings as Settings
 from ._simulate import simulate as simulate
+from ._stability import StabilityResult as StabilityResult  # noqa: E402
+from ._stability import stability as stability
 from ._steady import steady_state as steady_state  # noqa: E402
 from ._study import Study as Study  # noqa: E402
 from ._study import study as study

@@ -1,5 +1,5 @@
-"""The ``gearjax`` command line: modal, campbell, simulate, sweep, sensitivity, optimise, fit,
-geometry, parameters, case.
+"""The ``gearjax`` command line: modal, campbell, simulate, sweep, stability, sensitivity,
+optimise, fit, geometry, parameters, case.
 
 Every argument is checked before a model is loaded or anything is compiled, output
 destinations (``--output``, ``--plot``) included: each is tried with a probe file in its
@@ -10,7 +10,7 @@ for a non-finite number. Exit statuses:
 
 - 0: done;
 - 2: invalid arguments, model, override or input file;
-- 3: a failed time integration;
+- 3: a failed steady-state solve (time integration or harmonic balance);
 - 4: the results were computed but an output could not be written: an output file
   (written atomically, so never half-written; its content then goes to a rescue file in
   the temporary folder, named on stderr), a chunk of a ``--param`` grid (the finished
@@ -203,9 +203,35 @@ def _output_path(text: str) -> Path:
     return Path(text)
 
 
+def _harmonics(text: str) -> int:
+    from ._simulate import MAX_HARMONICS
+
+    valid = f"valid range: integer 1 to {MAX_HARMONICS}"
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; {valid}") from None
+    if not 1 <= value <= MAX_HARMONICS:
+        raise argparse.ArgumentTypeError(f"{value} is out of range; {valid}")
+    return value
+
+
+def _harmonics_option(p) -> None:
+    p.add_argument("--harmonics", type=_harmonics, metavar="N",
+                   help="harmonic balance: the mesh harmonics retained (default: enough to "
+                        "cover the retained modes)")
+
+
 def _dynamics_options(p, couplings) -> None:
+    from ._simulate import METHODS, Settings
+
     p.add_argument("--torque", type=_number, metavar="NM",
                    help="input torque T1 [N m] (default: the model's)")
+    p.add_argument("--method", choices=sorted(METHODS), default=Settings().method,
+                   help="how the steady state is found: time (integrate until the transient has "
+                        "decayed) or harmonic (harmonic balance: the periodic response directly, "
+                        f"one gear pair); default {Settings().method}")
+    _harmonics_option(p)
     p.add_argument("--coupling", choices=couplings, default="full",
                    help="eccentricity forces: full (Eq. 28, default) or simplified (Eq. 30)"
                         + ("; both runs the two and reports gamma (Eq. 31)" if "both" in couplings else ""))
@@ -293,6 +319,21 @@ def _parser() -> _Parser:
                    help="write the per-speed statistics as CSV (units in the header); with --param "
                         "the grid as .npz (README: Parameter grids)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot the sweep")
+
+    p = model_command("stability", "parametric stability of the mesh over speed: the largest "
+                      "Floquet multiplier |mu| of the time-varying mesh stiffness (unstable > 1)")
+    p.add_argument("--rpm", type=_positive_range, required=True, metavar="START:STOP:COUNT",
+                   help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced")
+    p.add_argument("--param", type=_grid_param, metavar="NAME=START:STOP:COUNT",
+                   help="a parameter axis too, COUNT values evenly spaced in the unit of its name: "
+                        "a map over (speed, parameter)")
+    _harmonics_option(p)
+    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
+                   help="keep the flexible modes below HZ (default: twice the highest mesh "
+                        "frequency, at least 2000 Hz)")
+    p.add_argument("--chunk", type=_modes, default=16, help="points per compiled batch (default 16)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="plot |mu| over speed (with --param: a map with the |mu| = 1 contour)")
 
     p = model_command("sensitivity", "gradient of a steady-state response with respect to parameters "
                       "(reverse-mode autodiff through the time integration)")
@@ -539,12 +580,17 @@ def _warn_contact(result) -> None:
         sys.stderr.write(f"gearjax: {warning}\n")
 
 
+def _settings(args) -> dict:
+    """The ``Settings`` options of ``_dynamics_options`` (``--coupling`` aside)."""
+    return {"periods": args.periods, "cutoff_hz": args.cutoff_hz, "method": args.method,
+            "harmonics": args.harmonics}
+
+
 def _simulate(args) -> None:
     from ._simulate import Response, simulate
 
     system = _dynamic_system(args)
-    response = simulate(system, rpm=args.rpm, coupling=args.coupling, periods=args.periods,
-                        cutoff_hz=args.cutoff_hz)
+    response = simulate(system, rpm=args.rpm, coupling=args.coupling, **_settings(args))
     # Through the class: anything with a Response's histories and summary() renders.
     _warn_contact(response.summary())
     if args.output is not None:
@@ -592,7 +638,7 @@ def _sweep_grid(args, rpm) -> None:
     if len(params) < len(args.params):
         raise ModelError(f"--param given twice for one name: {[n for n, _ in args.params]}")
     result = grid_sweep(system, params, rpm, coupling=args.coupling, chunk=args.chunk,
-                        output=args.output, periods=args.periods, cutoff_hz=args.cutoff_hz)
+                        output=args.output, **_settings(args))
     if args.json:
         _emit({"model": args.model, **result.to_json(), "output": str(args.output)})
         return
@@ -610,8 +656,7 @@ def _sweep(args) -> None:
     if args.params:
         return _sweep_grid(args, rpm)
     system = _dynamic_system(args)
-    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, periods=args.periods,
-                   cutoff_hz=args.cutoff_hz)
+    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, **_settings(args))
     _warn_contact(result)
     if args.output is not None:
         _write_csv(args, result.csv_columns())
@@ -628,10 +673,10 @@ def _sensitivity(args) -> None:
 
     system = _dynamic_system(args)
     result = sensitivity(system, args.params, args.rpm, response=args.response, reduce=args.reduce,
-                         coupling=args.coupling, periods=args.periods, cutoff_hz=args.cutoff_hz,
-                         rtol=args.rtol, atol=args.rtol * 1e-6)
+                         coupling=args.coupling, rtol=args.rtol, atol=args.rtol * 1e-6,
+                         **_settings(args))
     if args.json:
-        _emit({"model": args.model, **result.to_json()})
+        _emit({"model": args.model, **result.to_json(), "method": args.method})
         return
     print(result.table(args.model, args.coupling))
 
@@ -642,7 +687,7 @@ def _figure_and_json(args, result) -> bool:
         _write_figure(args, result.figure(title=args.model))
     if args.json:
         written = {"plot": str(args.plot)} if args.plot in args.written else {}
-        _emit({"model": args.model, **result.to_json(), **written})
+        _emit({"model": args.model, **result.to_json(), "method": args.method, **written})
     return args.json
 
 
@@ -660,8 +705,8 @@ def _optimise(args) -> None:
     bounds = _bounds_given(args)
     result = optimise(system, args.params, args.rpm, bounds=bounds, response=args.objective,
                       reduce=args.reduce, steps=args.steps, learning_rate=args.learning_rate,
-                      tol=args.tol, coupling=args.coupling, periods=args.periods,
-                      cutoff_hz=args.cutoff_hz, rtol=args.rtol, atol=args.rtol * 1e-6)
+                      tol=args.tol, coupling=args.coupling, rtol=args.rtol, atol=args.rtol * 1e-6,
+                      **_settings(args))
     if _figure_and_json(args, result):
         return
     print(result.table(args.model, args.coupling))
@@ -674,15 +719,34 @@ def _fit(args) -> None:
     data = read_measurement(args.data, min_points=2 * len(args.params) + 1)
     system = _dynamic_system(args)
     result = fit(system, data, args.params, rpm=args.rpm, bounds=bounds, starts=args.starts,
-                 steps=args.steps, coupling=args.coupling, periods=args.periods,
-                 cutoff_hz=args.cutoff_hz, rtol=args.rtol, atol=args.rtol * 1e-6)
+                 steps=args.steps, coupling=args.coupling, rtol=args.rtol, atol=args.rtol * 1e-6,
+                 **_settings(args))
     if _figure_and_json(args, result):
         return
     print(result.table(args.model, args.coupling, args.data))
 
 
+def _stability(args) -> None:
+    import numpy as np
+
+    from ._stability import stability
+
+    start, stop, count = args.rpm
+    param = None if args.param is None else (args.param[0], np.linspace(*args.param[1]))
+    result = stability(_load(args), np.linspace(start, stop, count), param=param,
+                       harmonics=args.harmonics, cutoff_hz=args.cutoff_hz, chunk=args.chunk)
+    if args.plot is not None:
+        _write_figure(args, result.figure(title=args.model))
+    if args.json:
+        written = {"plot": str(args.plot)} if args.plot in args.written else {}
+        _emit({"model": args.model, **result.to_json(), **written})
+        return
+    print(result.table(args.model))
+
+
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
-             "simulate": _simulate, "sweep": _sweep, "sensitivity": _sensitivity, "optimise": _optimise,
+             "simulate": _simulate, "sweep": _sweep, "stability": _stability,
+             "sensitivity": _sensitivity, "optimise": _optimise,
              "fit": _fit, "parameters": _parameters, "case": _case}
 
 

@@ -14,8 +14,15 @@ Layout of a grid (``GridResult``, and the ``.npz`` file of ``GridResult.save``):
   [m], ``oloa_rms_m`` [m] (docs/theory.md §10; RMS about the mean); for ``coupling="both"`` these are
   the full model's, the simplified model's are ``simplified_<statistic>`` and
   ``gamma_loa``/``gamma_oloa`` (Eq. 31) are added;
-- ``status`` (…, n_rpm): the worst diffrax result code of each point's run(s), 0 = success
-  (statistics of failed points are NaN);
+- ``status`` (…, n_rpm): the worst result code of each point's run(s), 0 = success
+  (statistics of failed points are NaN): a diffrax code for the time engine, 97 (unstable:
+  a Floquet multiplier |μ| > 1) or 98 (not converged) for harmonic balance
+  (``_simulate.failure_reason`` words them);
+- ``method``: "time" or "harmonic" (``Settings.method``; a file without it is "time"); for
+  "harmonic" also, shaped (…, n_rpm), the retained ``harmonics``, the Newton ``residual`` and
+  ``floquet_max`` (|μ|max of the periodic solution) of each point (``simplified_`` ones too for
+  ``coupling="both"``). They are the solver's own measures, kept at failed points too: they
+  say why a point failed;
 - ``format``: "gearjax-grid-1".
 """
 
@@ -53,6 +60,8 @@ FORMAT = "gearjax-grid-1"
 STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "loa_rms_m", "oloa_rms_m")
 # The linear mesh's own limit: where the minimum is negative the teeth would separate.
 CONTACT = ("mesh_force_min_n", "tension_fraction")
+# The harmonic engine's measures of each point (not NaN-masked where the point failed).
+SOLVER = ("harmonics", "floquet_max", "residual")
 MAX_RUNS = 10_000_000
 
 
@@ -66,9 +75,10 @@ def _batch(system, names, values, speeds, settings, run, couplings):
     def one(v, speed):
         design = apply_overrides(system, dict(zip(names, v)))
         out = {}
+        solver = SOLVER if settings.method == "harmonic" else ()
         for coupling in couplings:
             stats = steady_state(design, dataclasses.replace(settings, coupling=coupling), run, speed)
-            out.update({f"{coupling}/{k}": stats[k] for k in (*STATISTICS, *CONTACT, "status")})
+            out.update({f"{coupling}/{k}": stats[k] for k in (*STATISTICS, *CONTACT, *solver, "status")})
         return out
 
     return jax.vmap(one)(values, speeds)
@@ -374,6 +384,7 @@ class GridResult:
     stats: dict
     status: np.ndarray
     meta: dict = field(default_factory=dict)
+    method: str = "time"
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -382,7 +393,8 @@ class GridResult:
     def arrays(self) -> dict:
         """The labelled arrays of the ``.npz`` file."""
         out = {"format": np.array(FORMAT), "names": np.array(self.names, dtype=str),
-               "rpm": self.rpm, "coupling": np.array(self.coupling), "status": self.status}
+               "rpm": self.rpm, "coupling": np.array(self.coupling), "status": self.status,
+               "method": np.array(self.method)}
         out.update({f"axis_{i}": a for i, a in enumerate(self.axes)})
         out.update(self.stats)
         return out
@@ -406,13 +418,18 @@ class GridResult:
 
     def table(self, model: str) -> str:
         """The text ``gearjax sweep --param`` prints about the grid: its size and ``summary``."""
+        solved = ""
+        if self.method == "harmonic":
+            worst = np.nanmax(self.stats["floquet_max"]) if self.stats["floquet_max"].size else np.nan
+            solved = (f", harmonic balance ({int(np.max(self.stats['harmonics']))} mesh harmonics, "
+                      f"Floquet |μ|max {worst:.4f})")
         return "\n".join([f"model: {model}, {self.coupling} coupling, {self.status.size} runs in "
-                           f"{self.meta['groups']} group(s), retained modes {self.meta['modes']}",
-                           *self.summary()])
+                           f"{self.meta['groups']} group(s), retained modes {self.meta['modes']}"
+                           f"{solved}", *self.summary()])
 
     def to_json(self) -> dict:
         out = {"names": list(self.names), "axes": {n: a.tolist() for n, a in zip(self.names, self.axes)},
-               "rpm": self.rpm.tolist(), "coupling": self.coupling}
+               "rpm": self.rpm.tolist(), "coupling": self.coupling, "method": self.method}
         out.update({k: np.asarray(v).tolist() for k, v in self.stats.items()})
         out["status"] = self.status.tolist()
         return out
@@ -431,10 +448,12 @@ def load_grid(path) -> GridResult:
     if "format" not in data or str(data["format"]) != FORMAT:
         raise ModelError(f"{path}: not a gearjax grid file (format {FORMAT!r})")
     names = tuple(str(n) for n in data["names"])
-    skip = {"format", "names", "rpm", "coupling", "status"} | {f"axis_{i}" for i in range(len(names))}
+    skip = {"format", "names", "rpm", "coupling", "status", "method"} | {
+        f"axis_{i}" for i in range(len(names))}
     return GridResult(names=names, axes=tuple(data[f"axis_{i}"] for i in range(len(names))),
                       rpm=data["rpm"], coupling=str(data["coupling"]),
-                      stats={k: v for k, v in data.items() if k not in skip}, status=data["status"])
+                      stats={k: v for k, v in data.items() if k not in skip}, status=data["status"],
+                      method=str(data["method"]) if "method" in data else "time")
 
 
 def _assemble(grid, rpm, coupling, flat: dict) -> tuple[dict, np.ndarray]:
@@ -448,7 +467,9 @@ def _assemble(grid, rpm, coupling, flat: dict) -> tuple[dict, np.ndarray]:
         prefix = "simplified_" if coupling == "both" and c == "simplified" else ""
         for key, values in flat.items():
             run, k = key.split("/")
-            if run == c and k != "status":
+            if run == c and k in SOLVER:  # the solver's measures, failed points included
+                stats[prefix + k] = np.asarray(values).reshape(shape + np.shape(values)[2:])
+            elif run == c and k != "status":
                 v = np.array(values, dtype=float)
                 v[failed] = np.nan
                 stats[prefix + k] = v.reshape(shape + v.shape[2:])
@@ -510,7 +531,9 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     - ``progress``: a progress bar on stderr (default: on a terminal, with more than one chunk).
     - ``allow_failures``: return failed points as NaN (``status`` ≠ 0) instead of raising
       ``IntegrationError`` (which is raised after ``output`` is written).
-    - further keywords go to ``Settings`` (``cutoff_hz``, ``periods``, ``rtol``, …).
+    - further keywords go to ``Settings`` (``cutoff_hz``, ``periods``, ``rtol``, ``method``,
+      ``harmonics``, …); with ``method="harmonic"`` the result also holds each point's
+      ``harmonics``, ``residual`` and ``floquet_max`` (``SOLVER``).
 
     Continuous parameters are vmapped (``apply_overrides`` inside the vmapped function). Teeth
     are discrete: they change the hunting period and so the static ``Plan``; the designs that
@@ -561,8 +584,10 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     meta = {"groups": len(groups), "modes": [g.run.n_keep for g in groups],
             "max_steps": [g.run.max_steps for g in groups], "chunks": len(parts),
             "reused_chunks": reused}
+    if settings.method == "harmonic":
+        meta["harmonics"] = [g.run.grid.harmonics for g in groups]
     result = GridResult(tuple(a.name for a in grid), tuple(a.values for a in grid), rpm, coupling,
-                        stats, status, meta)
+                        stats, status, meta, settings.method)
     if output is not None:
         try:
             result.save(output)

@@ -18,6 +18,9 @@ from ._steady import steady_state
 from ._units import m_to_um, rpm_to_rad_per_s
 from ._validation import ModelError
 
+SOLVER = ("floquet_max", "residual")
+"""The harmonic engine's measures that a sweep's CSV and a grid keep per point."""
+
 
 def _batched(system, speeds, settings, run):
     """``steady_state`` of one design over its batch of speeds [rad/s]."""
@@ -62,8 +65,12 @@ def plan_common(systems, settings, speeds=None, *, batch: int = 1):
     if len({(r.n_rigid, r.revolutions, r.samples) for r in runs}) > 1:
         raise ModelError("the designs differ in rigid-body modes, teeth or hunting period; "
                          "batch them in groups that share these")
+    # harmonic balance: the grid of the most retained harmonics (the designs share the teeth
+    # and hunting period, which fix the rest of its shape)
+    grids = [r.grid for r in runs if r.grid is not None]
+    grid = max(grids, key=lambda g: g.harmonics) if grids else None
     return type(runs[0])(runs[0].n_rigid, max(r.n_keep for r in runs), max(r.max_steps for r in runs),
-                         runs[0].revolutions, runs[0].samples, any(r.bearing_ritz for r in runs))
+                         runs[0].revolutions, runs[0].samples, any(r.bearing_ritz for r in runs), grid)
 
 
 @dataclass(frozen=True)
@@ -74,7 +81,9 @@ class SweepResult:
     ``mesh_force_min_n``, ``tension_fraction`` and ``contact_loss`` (the teeth would
     separate where F < 0: ``_simulate.contact_warning`` words it). For
     ``coupling="both"`` each statistic holds the full-coupling values and the
-    simplified ones sit in ``simplified``.
+    simplified ones sit in ``simplified``. ``method``: how the steady states were found
+    (``Settings.method``); for "harmonic" the statistics also hold, per speed, the retained
+    ``harmonics``, the Newton ``residual``, ``floquet_max`` and ``tail_energy``.
     """
 
     rpm: np.ndarray
@@ -84,9 +93,10 @@ class SweepResult:
     gamma_loa: np.ndarray | None = None
     gamma_oloa: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    method: str = "time"
 
     def to_json(self) -> dict:
-        out = {"rpm": self.rpm.tolist()}
+        out = {"rpm": self.rpm.tolist(), "method": self.method}
         for k, v in self.stats.items():
             if k not in ("status", "steps"):
                 out[k] = np.asarray(v).tolist()
@@ -104,7 +114,13 @@ class SweepResult:
         head = f"{'speed [rpm]':>11} {'DTE RMS [µm]':>13} {'DTE p-p [µm]':>13} {'OLOA1 RMS [µm]':>15}"
         if self.gamma_loa is not None:
             head += f" {'Γ LOA 1':>10} {'Γ OLOA 1':>10}"
-        lines = [f"model: {model}, {self.coupling} coupling, {self.meta['modes']} retained modes", head]
+        solved = ""
+        if self.method == "harmonic":
+            worst = np.max(np.asarray(self.stats["floquet_max"], float))
+            solved = (f", harmonic balance, {int(np.max(self.stats['harmonics']))} mesh harmonics, "
+                      f"Floquet |μ|max {worst:.4f}")
+        lines = [f"model: {model}, {self.coupling} coupling, {self.meta['modes']} retained modes"
+                 f"{solved}", head]
         for i, r in enumerate(self.rpm):
             line = (f"{r:>11.1f} {m_to_um(out['dte_rms_m'][i]):>13.4f} {m_to_um(out['dte_pp_m'][i]):>13.4f} "
                     f"{m_to_um(out['oloa_rms_m'][i][0]):>15.6f}")
@@ -119,6 +135,9 @@ class SweepResult:
         columns = {"rpm": self.rpm}
         for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n", "tension_fraction"):
             columns[key] = out[key]
+        for key in SOLVER:
+            if key in out:
+                columns[key] = out[key]
         for key in ("loa_rms_m", "oloa_rms_m") + (("gamma_loa", "gamma_oloa") if self.gamma_loa
                                                   is not None else ()):
             values = np.asarray(out[key])
@@ -174,7 +193,7 @@ def sweep(system, rpm, *, coupling: str = "full", chunk: int = 16, progress: boo
       Γ = (R′ − R)/R′ with R′ the RMS with coupling terms, R without).
     - ``chunk``: speeds per compiled batch; ``progress``: a progress bar on stderr
       (default: when stderr is a terminal and there is more than one chunk).
-    - further keywords go to ``Settings``.
+    - further keywords go to ``Settings`` (``method="harmonic"``, ``harmonics``, …).
     """
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
     if rpm.ndim != 1 or len(rpm) == 0 or np.any(~np.isfinite(rpm)) or np.any(rpm <= 0):
@@ -188,11 +207,13 @@ def sweep(system, rpm, *, coupling: str = "full", chunk: int = 16, progress: boo
         progress = sys.stderr.isatty() and len(rpm) > chunk
     speeds = rpm_to_rad_per_s(rpm)
     first = "simplified" if coupling == "simplified" else "full"
-    stats, run = _run(system, speeds, Settings(coupling=first, **options), chunk, progress)
+    settings = Settings(coupling=first, **options)
+    stats, run = _run(system, speeds, settings, chunk, progress)
     meta = {"modes": run.n_keep, "max_steps": run.max_steps, "samples": run.samples}
+    method = settings.method
     if coupling != "both":
-        return SweepResult(rpm=rpm, coupling=coupling, stats=stats, meta=meta)
+        return SweepResult(rpm=rpm, coupling=coupling, stats=stats, meta=meta, method=method)
     simple, _ = _run(system, speeds, Settings(coupling="simplified", **options), chunk, progress)
     gamma = {d: (stats[f"{d}_rms_m"] - simple[f"{d}_rms_m"]) / stats[f"{d}_rms_m"] for d in ("loa", "oloa")}
     return SweepResult(rpm=rpm, coupling=coupling, stats=stats, simplified=simple,
-                       gamma_loa=gamma["loa"], gamma_oloa=gamma["oloa"], meta=meta)
+                       gamma_loa=gamma["loa"], gamma_oloa=gamma["oloa"], meta=meta, method=method)

@@ -160,3 +160,29 @@ def test_failed_points_are_nan_and_named():
     assert np.sum(np.isnan(stats["dte_rms_m"])) == 1 and status[1, 1] == 4
     message = _grid._failures(grid, rpm, status, "o.npz")
     assert f"{EF}=10, 900 rpm" in message and "1 of 4 runs" in message and "[4]" in message
+
+
+def test_failed_harmonic_points_are_nan_and_keep_the_solver_measures(tmp_path):
+    system = gj.load_model("yu2017")
+    grid = _grid.axes(system, {EF: [5.0, 10.0]})
+    rpm = np.array([420.0, 900.0])
+    flat = {f"full/{k}": np.ones((2, 2, 2) if k in ("loa_rms_m", "oloa_rms_m") else (2, 2))
+            for k in _grid.STATISTICS}
+    flat["full/floquet_max"] = np.array([[0.9, 0.95], [1.2, 0.97]])
+    flat["full/residual"] = np.array([[1e-14, 1e-3], [1e-14, 1e-14]])
+    flat["full/harmonics"] = np.full((2, 2), 9)
+    flat["full/status"] = np.array([[0, 98], [97, 0]])
+    stats, status = _grid._assemble(grid, rpm, "full", flat)
+    assert np.isnan(stats["dte_rms_m"][0, 1]) and np.isnan(stats["dte_rms_m"][1, 0])
+    assert np.sum(np.isnan(stats["dte_rms_m"])) == 2
+    # the solver's measures say why a point failed: kept, not masked
+    np.testing.assert_array_equal(stats["floquet_max"], flat["full/floquet_max"])
+    assert stats["harmonics"].dtype.kind == "i" and stats["residual"][0, 1] == 1e-3
+    message = _grid._failures(grid, rpm, status, "o.npz")
+    assert "2 of 4 runs" in message and "Floquet multiplier" in message and "did not converge" in message
+    result = _grid.GridResult((EF,), (grid[0].values,), rpm, "full", stats, status, method="harmonic")
+    result.save(tmp_path / "h.npz")
+    loaded = gj.load_grid(tmp_path / "h.npz")
+    assert loaded.method == "harmonic" and set(loaded.stats) == set(stats)
+    assert loaded.to_json()["method"] == "harmonic" and loaded.to_json()["floquet_max"][1][0] == 1.2
+    np.testing.assert_array_equal(loaded.status, status)
