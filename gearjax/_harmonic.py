@@ -86,16 +86,16 @@ class Grid:
 HARMONICS_MIN = 4
 """The fewest mesh harmonics ``harmonic_count`` retains."""
 
-BAND_MARGIN = 1.25
+BAND_MARGIN = 2.0
 """Retained band over the highest retained natural frequency (``harmonic_count``)."""
 
 
 def harmonic_count(top_mode_hz: float, mesh_hz: float) -> int:
     """H: mesh harmonics reaching ``BAND_MARGIN`` × the highest retained natural frequency
     at the lowest mesh frequency, at least ``HARMONICS_MIN``. Below its highest mode the
-    structure passes each harmonic of kg(t)·δ at full strength (at 420 rpm, yu2017 needs its
-    4.5 kHz residual vector: the OLOA RMS is 14 % off with 8 harmonics, 8e-5 with 16);
-    above, inertia filters them."""
+    structure passes each harmonic of kg(t)·δ at full strength, and near it amplifies them
+    (yu2017 at 420 rpm, highest mode 4.5 kHz: the OLOA RMS is 14 % off the converged value
+    with 8 harmonics, 1.5e-4 with 16, 4e-5 with 24); above, inertia filters them."""
     return max(HARMONICS_MIN, math.ceil(BAND_MARGIN * top_mode_hz / mesh_hz))
 
 
@@ -222,6 +222,16 @@ class Problem:
         self.kg = jnp.stack([_series_at(k, phase) for k, _ in series])  # (pairs, n1)
         self.kge = jnp.stack([_series_at(e, phase) for _, e in series])
         self.stiffness = _stiffness(reduced)
+        # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
+        # the one eccentricity term of J̃ (``mesh_jacobian``): e/Rb of the mesh stiffness
+        pairs = range(len(reduced.system.pairs))
+
+        def errors(angles, theta):
+            return jnp.stack([eccentricity_mesh_error(reduced, p, angles, theta) for p in pairs])
+
+        slope = jax.vmap(jax.vmap(jax.jacobian(errors, argnums=1), (0, None)), (0, None))(
+            self.angles, reduced.gear_static[:, 2])  # (n2, n1, pairs, disks)
+        self.eccentricity_slope = jnp.moveaxis(slope, (2, 3), (0, 1)) * self.kg[:, None, None, :]
         self.modes = _state_modes(self.stiffness, reduced.damping)
 
     @staticmethod
@@ -236,7 +246,7 @@ class Problem:
         """Samples (…, n2, n1) of the series with coefficients q (…, rows, band1 + 1)."""
         g = self.g
         full = jnp.zeros(q.shape[:-2] + (g.n2, g.n1 // 2 + 1), complex)
-        full = full.at[..., _rows(g) % g.n2, :g.band1 + 1].set(q * (g.n1 * g.n2))
+        full = full.at[..., _rows(g) % g.n2, :g.band1 + 1].set(q * (g.n1 * g.n2), unique_indices=True)
         return jnp.fft.irfft2(full, s=(g.n2, g.n1))
 
     def _analyse(self, samples):
@@ -292,6 +302,23 @@ class Problem:
         h = _hermitian(q)
         r = self.time_invariant(h) - self.loads(h)
         return self.real(_hermitian(r) + (q - h))
+
+    def mesh_jacobian(self, x):
+        """J̃ x: the Newton matrix without the eccentricity terms' derivatives — the
+        time-invariant part and the parametric mesh stiffness (kg − k̄g) VpVpᵀ. The dropped
+        terms are of order e Ω² m / k̄g (below 1e-6 of the mesh term), so Newton's method
+        on J̃ converges in as many steps as on the full matrix, at a fraction of a matvec."""
+        r = self.reduced
+        q = self.complex(x)
+        h = _hermitian(q)
+        pairs = len(r.system.pairs)
+        s = self._synthesise(jnp.moveaxis(
+            jnp.concatenate([h @ r.mesh_modal.T, h @ r.gear_rows[:, 2].T], axis=-1), -1, 0))
+        delta, theta = s[:pairs], s[pairs:]  # (pairs | disks, n2, n1)
+        stiffness = (self.kg - r.mean_kg[:, None])[:, None] * delta
+        mesh = stiffness - jnp.einsum("pdab,dab->pab", self.eccentricity_slope, theta)
+        mesh = jnp.moveaxis(self._analyse(mesh), 0, -1)
+        return self.real(_hermitian(self.time_invariant(h) + mesh @ r.mesh_modal) + (q - h))
 
     def precondition(self, x):
         """B(ω)⁻¹ on the real coefficients (``_state_modes``); the identity on the non-real part."""
@@ -352,20 +379,22 @@ def solve(reduced, g: Grid, coupling: str, tol: float = 1e-10):
         target = 1e-2 * tol * jnp.linalg.norm(r0)
 
         def step(state):
-            x, _, k = state
-            r, lin = jax.linearize(f, x)
-            x = x - _gmres(lin, r, problem.precondition, jnp.minimum(0.1, target / jnp.linalg.norm(r)))
-            return x, jnp.max(jnp.abs(f(x))) / scale, k + 1
+            x, r, _, k = state
+            x = x - _gmres(problem.mesh_jacobian, r, problem.precondition,
+                           jnp.minimum(0.1, target / jnp.linalg.norm(r)))
+            r = f(x)
+            return x, r, jnp.max(jnp.abs(r)) / scale, k + 1
 
         def going(state):
-            return (state[1] > tol) & (state[2] < NEWTON_STEPS)
+            return (state[2] > tol) & (state[3] < NEWTON_STEPS)
 
-        x, residual, steps = jax.lax.while_loop(going, step, (x0, jnp.asarray(jnp.inf), 0))
-        return x, (residual, steps)
+        x, _, residual, steps = jax.lax.while_loop(going, step, (x0, r0, jnp.asarray(jnp.inf), 0))
+        # float: custom_root gives its auxiliary outputs float tangents
+        return x, (residual, steps.astype(float))
 
     x, (residual, steps) = jax.lax.custom_root(problem.residual, jnp.zeros(problem.shape), newton,
                                                linear, has_aux=True)
-    return problem, x, residual, steps
+    return problem, x, residual, steps.astype(int)
 
 
 def trajectory(problem: Problem, x, count: int, cycles: int):
