@@ -46,8 +46,11 @@ def test_grid_equals_single_sweeps(reference):
             single = gj.sweep(design, grid.rpm, cutoff_hz=1500)
             for key in _grid.STATISTICS:
                 # A batched design rounds differently from a single one, so the adaptive steps
-                # differ: agreement to ~the integrator's rtol (1e-5), exact when e = 0.
-                np.testing.assert_allclose(grid.stats[key][i, j], single.stats[key], rtol=1e-4,
+                # differ: agreement to ~the integrator's rtol (1e-5) on the state, exact when
+                # e = 0. The OLOA motion is ~5e-5 of the state the tolerance scales, so its
+                # relative difference is larger (1.004e-4 seen with jax 0.10.2).
+                np.testing.assert_allclose(grid.stats[key][i, j], single.stats[key],
+                                           rtol=5e-4 if key == "oloa_rms_m" else 1e-4,
                                            err_msg=f"{key} at {ECC}={ecc}, {EF}={ef}")
     # The profile error drives the DTE at these speeds: doubling ef about doubles it.
     ratio = grid.stats["dte_rms_m"][0, 1] / grid.stats["dte_rms_m"][0, 0]
