@@ -1,20 +1,24 @@
 """The periodic steady state by harmonic balance (docs/theory.md §16).
 
-The reduced equations of ``_dynamics`` (η̈ = ``forced_acceleration``) are solved for
-their periodic response directly: η is a truncated Fourier series on a grid of samples
-of one period, the right-hand side is evaluated on the grid (alternating frequency–time),
-and Newton's method drives the band-limited residual to zero. Each Newton system is
-solved matrix-free by GMRES (lineax), preconditioned by the exact inverse of the
-time-invariant part at every retained frequency, Λ + PᵀSP − ω² + iωD.
+The reduced equations of ``_dynamics`` are solved for their periodic response directly:
+η is a truncated Fourier series, the state's time-varying loads are evaluated on a grid of
+samples (alternating frequency–time), and Newton's method drives the residual of the
+retained harmonics to zero. Each Newton system is solved matrix-free by GMRES,
+preconditioned by the exact inverse of the time-invariant part at every retained
+frequency, B(ω) = Λ + PᵀSP − ω² + iωD.
 
-The form (``Grid``):
-- one base frequency |Ω1|/r when the tooth pairing repeats after r ≤ ``ONE_BASE_MAX``
-  driving-gear revolutions (r = 1 for equal teeth);
-- else the torus of the two shaft angles α1 = |Ω1| t, α2 = |Ω2| t, so that the cost
-  does not grow with the hunting period: the mesh is periodic in α1 (its phase is
-  Z1·α1), the eccentricities of each shaft's disks in their own angle, and the
-  response holds the frequencies k1|Ω1| + k2|Ω2| with |k2| ≤ ``TORUS_BAND`` (distinct
-  physical frequencies while |k2| < Z2/(2g)).
+The torus (``Grid``): the response of a pair holds the mesh harmonics m·ωm and, around
+each, low shaft orders from the eccentricities, j1|Ω1| + j2|Ω2|. The unknowns are the
+coefficients Q(j2, j1, m), m ≤ H, |j| ≤ ``SHAFT_ORDERS``, on independent angles — the mesh
+phase φm (kg and the profile errors are periodic in it) and the shaft angles (each disk's
+eccentricity turns with its shaft) — so that neither the many shaft orders between mesh
+harmonics nor the hunting period enter the cost. Along the physical trajectory
+φm = ωm t, α = |Ω| t the torus solution is the periodic steady state; the retained
+(j2, j1, m) have distinct physical frequencies while |j| is small against the teeth.
+- one shaft angle β = |Ω1| t / r when the tooth pairing repeats after r ≤ ``ONE_BASE_MAX``
+  driving-gear revolutions (r = 1 for equal teeth: both gears turn at |Ω1|); the gears
+  turn at orders r and Z1/g of it;
+- else the two shaft angles α1 = |Ω1| t and α2 = |Ω2| t.
 
 Aliasing: kg(ξ) has kinks (a rectangular kg for a spur pair with contact-length
 stiffness: jumps) that no affordable grid resolves. The mesh stiffness and the
@@ -24,8 +28,7 @@ period, once per design), and the grid holds four samples per retained harmonic,
 the products kg·δ are Galerkin-exact in the retained band.
 
 Gradients: ``jax.lax.custom_root`` — implicit differentiation, one linear solve with
-the transposed Newton matrix (lineax transposes GMRES and its preconditioner), not
-through the iterations.
+the transposed Newton matrix, not through the iterations.
 """
 
 from __future__ import annotations
@@ -42,11 +45,11 @@ from ._dynamics import eccentricity_mesh_error, hunting_revolutions
 from ._excitation import contact_integrals, eccentricity_force, eccentricity_mass_row
 
 ONE_BASE_MAX = 4
-"""Hunting periods up to this many driving-gear revolutions use one base frequency."""
+"""Hunting periods up to this many driving-gear revolutions use one shaft angle."""
 
-TORUS_BAND = 1
-"""Retained orders |k2| of the driven shaft on the torus: first-order sidebands of the
-driven shaft's eccentricities (higher ones are of second order in the eccentricity)."""
+SHAFT_ORDERS = 2
+"""Retained shaft orders |j| about each mesh harmonic (of each shaft's own speed): the
+eccentricities give the first, their coupling through θz the second."""
 
 FINE = 4096
 """Samples of one mesh period for kg's and kg·ē's Fourier coefficients."""
@@ -55,35 +58,7 @@ NEWTON_STEPS = 8
 """Newton iterations at most (the equations are linear but for the eccentricity terms:
 two suffice unless an eccentricity is large)."""
 
-
-@dataclass(frozen=True)
-class Grid:
-    """The static shape of a harmonic-balance solve.
-
-    ``revolutions`` r: driving-gear revolutions the first axis spans (one base frequency
-    |Ω1|/r; 1 on the torus). ``n1`` × ``n2`` samples on the (α1, α2) grid (``n2`` = 1 for
-    one base frequency); ``band1``, ``band2`` the retained orders |k1|, |k2|; ``mesh_band``
-    the mesh harmonics of kg and kg·ē kept; ``axes`` per disk: 1 turning with the driving
-    shaft, 2 with the driven one, 0 still; ``harmonics`` H, the retained mesh harmonics;
-    ``mesh_order`` r·Z1, the order k1 of the mesh frequency.
-    """
-
-    revolutions: int
-    n1: int
-    n2: int
-    band1: int
-    band2: int
-    mesh_band: int
-    axes: tuple[int, ...]
-    harmonics: int
-    mesh_order: int
-
-    @property
-    def torus(self) -> bool:
-        return self.n2 > 1
-
-
-HARMONICS_MIN = 4
+HARMONICS_MIN = 16
 """The fewest mesh harmonics ``harmonic_count`` retains."""
 
 BAND_MARGIN = 2.0
@@ -99,24 +74,58 @@ def harmonic_count(top_mode_hz: float, mesh_hz: float) -> int:
     return max(HARMONICS_MIN, math.ceil(BAND_MARGIN * top_mode_hz / mesh_hz))
 
 
+@dataclass(frozen=True)
+class Grid:
+    """The static shape of a harmonic-balance solve.
+
+    ``harmonics`` H mesh harmonics on ``mesh_samples`` samples of the mesh phase;
+    ``shaft_samples`` (n2, n1) and ``shaft_orders`` (J2, J1) of the shaft angles (n2 = 1,
+    J2 = 0 with one shaft angle); ``revolutions`` r: driving-gear revolutions per turn of
+    the first shaft angle; ``orders`` per disk: (shaft axis 1 or 2, 0 when still; the
+    disk's order of that angle); ``mesh_band`` the mesh harmonics of kg and kg·ē kept.
+    """
+
+    harmonics: int
+    mesh_samples: int
+    shaft_samples: tuple[int, int]
+    shaft_orders: tuple[int, int]
+    revolutions: int
+    orders: tuple[tuple[int, int], ...]
+    mesh_band: int
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Samples (n2, n1, nm)."""
+        return (*self.shaft_samples, self.mesh_samples)
+
+    @property
+    def coefficients(self) -> tuple[int, int, int]:
+        """Retained coefficients (2 J2 + 1, 2 J1 + 1, H + 1)."""
+        j2, j1 = self.shaft_orders
+        return (2 * j2 + 1, 2 * j1 + 1, self.harmonics + 1)
+
+
 def grid(system, harmonics: int) -> Grid:
     """The ``Grid`` of a concrete one-pair ``system`` with ``harmonics`` mesh harmonics."""
     pair = system.pairs[0]
     z1 = int(round(float(pair.teeth[0])))
     r = hunting_revolutions(system)
     shafts = (system.disks[pair.driving].shaft, system.disks[pair.driven].shaft)
-    axes = tuple(1 if d.shaft == shafts[0] else 2 if d.shaft == shafts[1] else 0 for d in system.disks)
-    torus = r > ONE_BASE_MAX
-    revolutions = 1 if torus else r
-    # every order of the base frequency up to H + ½ mesh orders: mesh harmonics and the
-    # shaft-order sidebands between them
-    band1 = revolutions * (harmonics * z1 + z1 // 2)
-    # kg's series to twice the band and four samples per retained order: kg·δ exact
-    n1 = _fft_size(4 * band1 + 2)
-    band2 = TORUS_BAND if torus else 0
-    n2 = 4 * band2 if torus else 1
-    return Grid(revolutions, n1, n2, band1, band2, 2 * harmonics + 1, axes, harmonics,
-                revolutions * z1)
+    if r <= ONE_BASE_MAX:  # one shaft angle β = |Ω1| t / r; the gears at orders r, Z1/g
+        driven_order = z1 // math.gcd(z1, int(round(float(pair.teeth[1]))))
+        shaft_orders = (0, SHAFT_ORDERS * max(r, driven_order))
+        orders = tuple((1, r) if d.shaft == shafts[0] else (1, driven_order)
+                       if d.shaft == shafts[1] else (0, 0) for d in system.disks)
+    else:
+        shaft_orders = (SHAFT_ORDERS, SHAFT_ORDERS)
+        orders = tuple((1, 1) if d.shaft == shafts[0] else (2, 1) if d.shaft == shafts[1]
+                       else (0, 0) for d in system.disks)
+        r = 1
+    # four samples per retained order: the eccentricity terms' products with θz stay
+    # inside; kg's series to twice the band and four samples per harmonic: kg·δ exact
+    shaft_samples = tuple(1 if j == 0 else _fft_size(4 * j) for j in shaft_orders)
+    return Grid(harmonics, _fft_size(4 * harmonics + 2), shaft_samples, shaft_orders, r,
+                orders, 2 * harmonics + 1)
 
 
 def _fft_size(n: int) -> int:
@@ -131,39 +140,43 @@ def _fft_size(n: int) -> int:
         n += 1
 
 
-def _rows(g: Grid) -> np.ndarray:
-    """The retained k2: 0, 1 … band2, −band2 … −1 (one row, 0, for one base frequency)."""
-    return np.r_[0:g.band2 + 1, -g.band2:0].astype(int)
+def _rows(orders: int) -> np.ndarray:
+    """Retained orders 0, 1 … J, −J … −1."""
+    return np.r_[0:orders + 1, -orders:0].astype(int)
 
 
-def _base_speeds(reduced, g: Grid):
-    """w1 = |Ω1|/r and w2 = |Ω2| [rad/s]: the time derivative is w1 ∂α1 + w2 ∂α2."""
+def _speeds(reduced, g: Grid):
+    """(ωm, w1, w2) [rad/s]: ∂t = ωm ∂φm + w1 ∂α1 + w2 ∂α2 along the trajectory."""
     pair = reduced.system.pairs[0]
     w1 = jnp.abs(reduced.spins[pair.driving])
-    return w1 / g.revolutions, jnp.abs(reduced.spins[pair.driven])
+    w2 = jnp.abs(reduced.spins[pair.driven]) if g.shaft_samples[0] > 1 else 0.0 * w1
+    return w1 * pair.teeth[0], w1 / g.revolutions, w2
 
 
 def angular_frequencies(reduced, g: Grid):
-    """ω = k1 w1 + k2 w2 [rad/s] of the retained coefficients, (rows, band1 + 1)."""
-    w1, w2 = _base_speeds(reduced, g)
-    return _rows(g)[:, None] * w2 + np.arange(g.band1 + 1)[None, :] * w1
+    """ω = m ωm + j1 w1 + j2 w2 [rad/s] of the retained coefficients (2J2+1, 2J1+1, H+1)."""
+    wm, w1, w2 = _speeds(reduced, g)
+    j2, j1 = (_rows(j) for j in g.shaft_orders)
+    return (j2[:, None, None] * w2 + j1[None, :, None] * w1
+            + np.arange(g.harmonics + 1)[None, None, :] * wm)
 
 
 def _sample_angles(reduced, g: Grid):
-    """The mesh phase Z1·α1 (n1,) and the disks' rotation angles Ω t (n2, n1, disks)."""
-    alpha1 = 2 * np.pi * g.revolutions * np.arange(g.n1) / g.n1
-    alpha2 = 2 * np.pi * np.arange(g.n2) / g.n2
-    spins = reduced.spins
-    pair = reduced.system.pairs[0]
-    phase = pair.teeth[0] * alpha1  # 2πξ/pbt with ξ = Rb1·α1
-    if not g.torus:  # one base frequency: the true times t = α1/|Ω1|
-        w1 = jnp.abs(spins[pair.driving])
-        return phase, (spins[None, :] * (alpha1 / w1)[:, None])[None]
-    axis = np.asarray(g.axes)
-    sign = jnp.sign(spins)
-    angles = (jnp.asarray(axis == 1) * sign * alpha1[None, :, None]
-              + jnp.asarray(axis == 2) * sign * alpha2[:, None, None])
-    return phase, angles
+    """The mesh phase φm (nm,) and the disks' rotation angles on the grid (n2, n1, nm, disks)."""
+    n2, n1, nm = g.shape
+    phase = 2 * np.pi * np.arange(nm) / nm
+    alpha = (2 * np.pi * np.arange(n1) / n1, 2 * np.pi * np.arange(n2) / n2)
+    sign = jnp.sign(reduced.spins)
+    columns = []
+    for d, (axis, order) in enumerate(g.orders):
+        if axis == 1:
+            angle = jnp.broadcast_to(alpha[0][None, :, None] * order, g.shape)
+        elif axis == 2:
+            angle = jnp.broadcast_to(alpha[1][:, None, None] * order, g.shape)
+        else:
+            angle = jnp.zeros(g.shape)
+        columns.append(sign[d] * angle)
+    return phase, jnp.stack(columns, axis=-1)
 
 
 def mesh_series(reduced, g: Grid, p: int = 0):
@@ -194,34 +207,34 @@ def _stiffness(reduced):
 
 
 def _hermitian(q):
-    """The part of coefficients q (rows, band1 + 1, …) that a real signal has: on k1 = 0
-    the mean of q(k2) and conj q(−k2) (real at k2 = 0); elsewhere q itself."""
-    g = q.shape[0]
-    flip = (-np.arange(g)) % g  # the row of −k2 (``_rows`` order)
-    column = 0.5 * (q[:, 0] + jnp.conj(q[flip, 0]))
-    return q.at[:, 0].set(column)
+    """The part of coefficients q (2J2+1, 2J1+1, H+1, …) that a real signal has: on m = 0
+    the mean of q(j) and conj q(−j) (real at j = 0); elsewhere q itself."""
+    f2, f1 = ((-np.arange(k)) % k for k in q.shape[:2])  # the row of −j (``_rows`` order)
+    column = 0.5 * (q[:, :, 0] + jnp.conj(q[f2][:, f1, 0]))
+    return q.at[:, :, 0].set(column)
 
 
 class Problem:
     """R(Q) = 0 for one design at one speed on a ``Grid``: Q the retained complex Fourier
-    coefficients of η (rows, band1 + 1, n), carried as a real array (2, rows, band1 + 1, n).
+    coefficients of η (2J2+1, 2J1+1, H+1, n), carried as a real array (2, …).
 
-    R = B(ω) Q − F̂: B(ω) = Λ + PᵀSP − ω² + iωD exactly per frequency, F̂ the coefficients of
-    the state's time-varying loads, evaluated on the grid (alternating frequency–time). They
-    act along a few load directions only — the mesh normal of each pair, each disk's x and
-    y — so the grid holds a few scalar series, not the n modal ones."""
+    R = B(ω) Q − F̂: B(ω) per retained frequency exactly, F̂ the coefficients of the state's
+    time-varying loads, evaluated on the grid (alternating frequency–time). They act along a
+    few load directions only — the mesh normal of each pair, each disk's x and y — so the
+    grid holds a few scalar series, not the n modal ones."""
 
     def __init__(self, reduced, g: Grid, coupling: str):
         self.reduced, self.g, self.coupling = reduced, g, coupling
         n = reduced.frequencies.shape[0]
-        self.shape = (2, len(_rows(g)), g.band1 + 1, n)
+        self.shape = (2, *g.coefficients, n)
         self.omega = angular_frequencies(reduced, g)
         phase, self.angles = _sample_angles(reduced, g)
         series = [mesh_series(reduced, g, p) for p in range(len(reduced.system.pairs))]
-        # the mesh phase on the grid is the first pair's (one-pair systems)
-        self.kg = jnp.stack([_series_at(k, phase) for k, _ in series])  # (pairs, n1)
+        # every pair's mesh phase is the first pair's (one-pair systems)
+        self.kg = jnp.stack([_series_at(k, phase) for k, _ in series])  # (pairs, nm)
         self.kge = jnp.stack([_series_at(e, phase) for _, e in series])
         self.stiffness = _stiffness(reduced)
+        self.modes = _state_modes(self.stiffness, reduced.damping)
         # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
         # the one eccentricity term of J̃ (``mesh_jacobian``): e/Rb of the mesh stiffness
         pairs = range(len(reduced.system.pairs))
@@ -229,10 +242,10 @@ class Problem:
         def errors(angles, theta):
             return jnp.stack([eccentricity_mesh_error(reduced, p, angles, theta) for p in pairs])
 
-        slope = jax.vmap(jax.vmap(jax.jacobian(errors, argnums=1), (0, None)), (0, None))(
-            self.angles, reduced.gear_static[:, 2])  # (n2, n1, pairs, disks)
-        self.eccentricity_slope = jnp.moveaxis(slope, (2, 3), (0, 1)) * self.kg[:, None, None, :]
-        self.modes = _state_modes(self.stiffness, reduced.damping)
+        slope = jax.vmap(jax.jacobian(errors, argnums=1), (0, None))(
+            self.angles.reshape(-1, self.angles.shape[-1]), reduced.gear_static[:, 2])
+        self.eccentricity_slope = (jnp.moveaxis(slope, 0, -1).reshape(slope.shape[1:] + g.shape)
+                                   * self.kg[:, None, None, None, :])  # (pairs, disks, n2, n1, nm)
 
     @staticmethod
     def complex(x):
@@ -242,16 +255,23 @@ class Problem:
     def real(q):
         return jnp.stack([jnp.real(q), jnp.imag(q)])
 
-    def _synthesise(self, q):
-        """Samples (…, n2, n1) of the series with coefficients q (…, rows, band1 + 1)."""
+    def _index(self):
         g = self.g
-        full = jnp.zeros(q.shape[:-2] + (g.n2, g.n1 // 2 + 1), complex)
-        full = full.at[..., _rows(g) % g.n2, :g.band1 + 1].set(q * (g.n1 * g.n2), unique_indices=True)
-        return jnp.fft.irfft2(full, s=(g.n2, g.n1))
+        (n2, n1, _), (j2, j1) = g.shape, g.shaft_orders
+        return (_rows(j2)[:, None, None] % n2, _rows(j1)[None, :, None] % n1,
+                np.arange(g.harmonics + 1)[None, None, :])
+
+    def _synthesise(self, q):
+        """Samples (…, n2, n1, nm) of the series with coefficients q (…, 2J2+1, 2J1+1, H+1)."""
+        g = self.g
+        size = np.prod(g.shape)
+        full = jnp.zeros(q.shape[:-3] + g.shape[:2] + (g.mesh_samples // 2 + 1,), complex)
+        full = full.at[(..., *self._index())].set(q * size, unique_indices=True)
+        return jnp.fft.irfftn(full, s=g.shape, axes=(-3, -2, -1))
 
     def _analyse(self, samples):
-        g = self.g
-        return (jnp.fft.rfft2(samples) / (g.n1 * g.n2))[..., _rows(g) % g.n2, :g.band1 + 1]
+        full = jnp.fft.rfftn(samples, axes=(-3, -2, -1)) / np.prod(self.g.shape)
+        return full[(..., *self._index())]
 
     def time_invariant(self, q):
         """B(ω) Q = (K − ω²) Q + iω D Q, per retained frequency."""
@@ -269,11 +289,12 @@ class Problem:
             q @ r.mesh_modal.T, q @ rows[:, 2].T, (1j * w * q) @ rows[:, 2].T,
             (-(w**2) * q) @ rows[:, 2].T], axis=-1)
         s = jnp.moveaxis(self._synthesise(jnp.moveaxis(scalars, -1, 0)), 0, -1)
+        s = s.reshape(-1, s.shape[-1])  # (samples, scalars)
         pairs, disks = len(system.pairs), len(system.disks)
-        delta = s[..., :pairs] + r.static_approach
-        theta = s[..., pairs:pairs + disks] + r.gear_static[:, 2]
-        rate = s[..., pairs + disks:pairs + 2 * disks]
-        accel = s[..., pairs + 2 * disks:]
+        delta = s[:, :pairs] + r.static_approach
+        theta = s[:, pairs:pairs + disks] + r.gear_static[:, 2]
+        rate = s[:, pairs + disks:pairs + 2 * disks]
+        accel = s[:, pairs + 2 * disks:]
         mass = jnp.stack([d.mass for d in system.disks])
         ecc = jnp.stack([d.eccentricity for d in system.disks])
         ecc_phase = jnp.stack([d.eccentricity_phase for d in system.disks])
@@ -288,15 +309,17 @@ class Problem:
                 fx, fy = fx - mx * accel, fy - my * accel
             return jnp.concatenate([mesh, fx, fy])
 
-        over1 = jax.vmap(point, in_axes=(0, 0, 0, 0, 0, 1, 1), out_axes=-1)
-        grid_loads = jax.vmap(over1, in_axes=(0, 0, 0, 0, 0, None, None), out_axes=-2)(
-            self.angles, delta, theta, rate, accel, self.kg, self.kge)  # (loads, n2, n1)
-        hat = jnp.moveaxis(self._analyse(grid_loads), 0, -1)
+        grid_shape = self.g.shape
+        kg = jnp.broadcast_to(self.kg[:, None, None, :], (pairs, *grid_shape)).reshape(pairs, -1)
+        kge = jnp.broadcast_to(self.kge[:, None, None, :], (pairs, *grid_shape)).reshape(pairs, -1)
+        grid_loads = jax.vmap(point, in_axes=(0, 0, 0, 0, 0, 1, 1), out_axes=-1)(
+            self.angles.reshape(-1, disks), delta, theta, rate, accel, kg, kge)
+        hat = jnp.moveaxis(self._analyse(grid_loads.reshape(-1, *grid_shape)), 0, -1)
         directions = jnp.concatenate([r.mesh_modal, rows[:, 0], rows[:, 1]])  # (loads, n)
         return hat @ directions
 
     def residual(self, x):
-        """R(Q), with the imaginary part of a real signal's k1 = 0 coefficients (which no
+        """R(Q), with the imaginary part of a real signal's m = 0 coefficients (which no
         load sees) set by the identity, so that the Newton matrix is regular."""
         q = self.complex(x)
         h = _hermitian(q)
@@ -304,19 +327,20 @@ class Problem:
         return self.real(_hermitian(r) + (q - h))
 
     def mesh_jacobian(self, x):
-        """J̃ x: the Newton matrix without the eccentricity terms' derivatives — the
-        time-invariant part and the parametric mesh stiffness (kg − k̄g) VpVpᵀ. The dropped
-        terms are of order e Ω² m / k̄g (below 1e-6 of the mesh term), so Newton's method
-        on J̃ converges in as many steps as on the full matrix, at a fraction of a matvec."""
+        """J̃ x: the Newton matrix without the eccentricity inertia terms' derivatives — the
+        time-invariant part, the parametric mesh stiffness (kg − k̄g) VpVpᵀ and the mesh
+        excitation's θz slope. The dropped terms are of order e Ω² m / k̄g (below 1e-6 of
+        the mesh term), so Newton's method on J̃ converges in as many steps as on the full
+        matrix, at a fraction of a matvec."""
         r = self.reduced
         q = self.complex(x)
         h = _hermitian(q)
         pairs = len(r.system.pairs)
         s = self._synthesise(jnp.moveaxis(
             jnp.concatenate([h @ r.mesh_modal.T, h @ r.gear_rows[:, 2].T], axis=-1), -1, 0))
-        delta, theta = s[:pairs], s[pairs:]  # (pairs | disks, n2, n1)
-        stiffness = (self.kg - r.mean_kg[:, None])[:, None] * delta
-        mesh = stiffness - jnp.einsum("pdab,dab->pab", self.eccentricity_slope, theta)
+        delta, theta = s[:pairs], s[pairs:]  # (pairs | disks, n2, n1, nm)
+        mesh = ((self.kg - r.mean_kg[:, None])[:, None, None, :] * delta
+                - jnp.einsum("pd...,d...->p...", self.eccentricity_slope, theta))
         mesh = jnp.moveaxis(self._analyse(mesh), 0, -1)
         return self.real(_hermitian(self.time_invariant(h) + mesh @ r.mesh_modal) + (q - h))
 
@@ -397,73 +421,80 @@ def solve(reduced, g: Grid, coupling: str, tol: float = 1e-10):
     return problem, x, residual, steps.astype(int)
 
 
-def trajectory(problem: Problem, x, count: int, cycles: int):
-    """η and η̇ at ``count`` uniform samples of ``cycles`` periods of the grid's first axis
-    (one hunting period: ``cycles`` = 1 for one base frequency, r on the torus): the series
-    evaluated along α2 = (|Ω2|/|Ω1|)·α1. Orders beyond the samples' Nyquist fold onto
-    them, as sampling aliases them."""
+def trajectory(problem: Problem, x, count: int, per_mesh: int, start=0.0):
+    """η and η̇ at ``count`` samples t_k = start + k Tm/``per_mesh`` along the trajectory
+    φm = ωm t, α = |Ω| t (``start`` a whole number of driving-gear revolutions, ``count``
+    of whole mesh periods). Mesh harmonics beyond per_mesh/2 fold onto the samples, as
+    sampling aliases them."""
     g = problem.g
-    q = problem.coefficients(x)
-    per_cycle = count // cycles
-    weight = np.where(np.arange(g.band1 + 1) == 0, 1.0, 2.0)[None, :, None]
-    k2 = _rows(g)
-    j = np.arange(count)
-    w1, w2 = _base_speeds(problem.reduced, g)
-    ratio = w2 / w1 if g.torus else 0.0
+    wm, w1, w2 = _speeds(problem.reduced, g)
+    j2, j1 = (_rows(j) for j in g.shaft_orders)
+    # each row's shaft frequency, in radians per sample
+    turn = (j2[:, None] * w2 + j1[None, :] * w1).reshape(-1) * (2 * jnp.pi / (wm * per_mesh))
+    weight = np.where(np.arange(g.harmonics + 1) == 0, 1.0, 2.0)[:, None]
+    sample = np.arange(per_mesh)
+    periods = np.arange(count // per_mesh)
 
     def along(q):
-        folded = jnp.zeros((len(k2), per_cycle, q.shape[-1]), complex)
-        folded = folded.at[:, np.arange(g.band1 + 1) % per_cycle].add(weight * q)
-        per = per_cycle * jnp.fft.ifft(folded, axis=1)[:, j % per_cycle]  # (k2, count, n)
-        turn = jnp.exp(1j * k2[:, None] * ratio * (2 * np.pi * j / per_cycle)[None, :])
-        # k1 = 0 counted once with both signs of k2; k1 > 0 twice, the real part
-        return jnp.real(jnp.einsum("kt,ktn->tn", turn, per))
+        q = (weight * q).reshape(-1, g.harmonics + 1, q.shape[-1])  # (rows, H + 1, n)
+        folded = jnp.zeros((q.shape[0], per_mesh, q.shape[-1]), complex)
+        folded = folded.at[:, np.arange(g.harmonics + 1) % per_mesh].add(q)
+        within = per_mesh * jnp.fft.ifft(folded, axis=1)  # the mesh series at each sample
+        within = within * jnp.exp(1j * turn[:, None, None] * sample[None, :, None])
+        # (rows, periods); the shaft angles at ``start`` (the mesh phase there is 0)
+        offset = (j2[:, None] * w2 + j1[None, :] * w1).reshape(-1) * start
+        across = jnp.exp(1j * (turn[:, None] * per_mesh * periods[None, :] + offset[:, None]))
+        return jnp.real(jnp.einsum("ra,rln->aln", across, within)).reshape(count, -1)
 
+    q = problem.coefficients(x)
     return along(q), along(1j * problem.omega[..., None] * q)
 
 
-FLOQUET_STEPS = 64
-"""Exponential (midpoint) steps of the monodromy over one mesh period."""
+FLOQUET_STEPS = 128
+"""Split steps of the monodromy over one mesh period."""
 
 UNSTABLE = 1e-6
 """A steady state is unstable when a Floquet multiplier exceeds 1 + 1e-6 in modulus
 (an undamped mode that no load reaches has |μ| = 1 to round-off)."""
 
 
-def floquet_max(reduced, g: Grid):
+def floquet_max(reduced, g: Grid, modes=None):
     """The largest Floquet multiplier modulus |μ| of the variational equations over one
-    mesh period Tm (docs/theory.md §16.4): ξ̇ = A(t) ξ, ξ = (η, η̇),
-    A = [[0, I], [−K − Σp Vp (kg,p(t) − k̄g,p) Vpᵀ, −D]], with the grid's band-limited kg;
-    the monodromy Φ(Tm) is the product of exp(A(t_mid) h) over ``FLOQUET_STEPS`` steps.
-    The eccentricity terms (of order e Ω² m, periodic over the hunting period, not Tm) are
-    left out: the test is the parametric stability of the mesh, which decides it."""
+    mesh period Tm (docs/theory.md §16.4): ξ̇ = (A0 + ΔA(t)) ξ, ξ = (η, η̇),
+    A0 = [[0, I], [−K, −D]], ΔA = −Σp (kg,p(t) − k̄g,p) [0; Vp][Vp; 0]ᵀ with the grid's
+    band-limited kg. The monodromy is the product of Strang steps
+    exp(A0 h/2) exp(ΔA h) exp(A0 h/2), in A0's eigenvectors (``_state_modes``, or
+    ``modes`` given): exp(A0 h/2) is diagonal there and exp(ΔA h) = I + ΔA h exactly
+    (ΔA² = 0), so a step costs O(n²). The eccentricity terms (of order e Ω² m, periodic
+    over the hunting period, not Tm) are left out: the test is the parametric stability of
+    the mesh, which decides it."""
     r = reduced
     pair = r.system.pairs[0]
     n = r.frequencies.shape[0]
+    left, s, right = modes if modes is not None else _state_modes(_stiffness(r), r.damping)
     wm = jnp.abs(r.spins[pair.driving]) * pair.teeth[0]  # mesh angular frequency
     h = 2 * jnp.pi / wm / FLOQUET_STEPS
     phases = 2 * np.pi * (np.arange(FLOQUET_STEPS) + 0.5) / FLOQUET_STEPS
     series = [mesh_series(r, g, p) for p in range(len(r.system.pairs))]
-    kg = jnp.stack([_series_at(k, phases) for k, _ in series])  # (pairs, steps)
-    mean_stiffness = _stiffness(r)
+    kg = jnp.stack([_series_at(k, phases) for k, _ in series]) - r.mean_kg[:, None]
+    # ΔA = −Σ Δkg b cᵀ, b = [0; Vp], c = [Vp; 0]: in eigen-coordinates u = V⁻¹ b, w = Vᵀ c
+    u = right @ r.mesh_modal.T  # (2n, pairs): V⁻¹'s force columns on Vp
+    w = (r.mesh_modal @ left).T  # (2n, pairs): Vp on V's displacement rows
+    half = jnp.exp(s * h / 2)
 
-    def step(phi, kg_t):
-        stiffness = mean_stiffness + jnp.einsum(
-            "p,pi,pj->ij", kg_t - r.mean_kg, r.mesh_modal, r.mesh_modal)
-        a = jnp.block([[jnp.zeros((n, n)), jnp.eye(n)], [-stiffness, -r.damping]])
-        return jax.scipy.linalg.expm(a * h) @ phi, None
+    def step(m, dk):
+        m = half[:, None] * m
+        m = m - h * (u * dk) @ (w.T @ m)
+        return half[:, None] * m, None
 
-    monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n), kg.T)
+    monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n, dtype=complex), kg.T)
     return jnp.max(jnp.abs(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy))))
 
 
 def tail_energy(problem: Problem, x):
-    """The DTE's energy in its highest retained mesh-harmonic band, (H − ½, H + ½] mesh
-    orders, as a fraction of its whole dynamic energy: the truncation's measure."""
-    g = problem.g
-    q = problem.coefficients(x) @ problem.reduced.mesh_modal[0]  # (rows, band1 + 1)
-    weight = np.where(np.arange(g.band1 + 1) == 0, 1.0, 2.0)
-    energy = weight * jnp.abs(q) ** 2
-    energy = energy.at[0, 0].set(0.0)
-    top = np.arange(g.band1 + 1) > g.band1 - g.mesh_order
-    return jnp.sum(energy * top) / jnp.maximum(jnp.sum(energy), 1e-300)
+    """The DTE's energy in its highest retained mesh harmonic, as a fraction of its whole
+    dynamic energy: the truncation's measure."""
+    q = problem.coefficients(x) @ problem.reduced.mesh_modal[0]  # (2J2+1, 2J1+1, H+1)
+    energy = np.where(np.arange(q.shape[-1]) == 0, 1.0, 2.0) * jnp.abs(q) ** 2
+    energy = energy.at[0, 0, 0].set(0.0)
+    return jnp.sum(energy[..., -1]) / jnp.maximum(jnp.sum(energy), 1e-300)

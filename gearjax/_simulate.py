@@ -199,11 +199,13 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     grid = run.grid
     problem, x, residual, steps = harmonic.solve(reduced, grid, settings.coupling,
                                                  settings.harmonic_tol)
-    eta, deta = harmonic.trajectory(problem, x, run.samples, run.revolutions // grid.revolutions)
-    ts = 2 * jnp.pi / _driving_speed(system) * run.revolutions * jnp.arange(run.samples) / run.samples
+    # the time engine's own sample times, so that both sample kg(t) at the same instants
+    # (a spur pair's contact-length kg jumps on samples)
+    start, ts = _time_grid(system, reduced, settings, run)
+    eta, deta = harmonic.trajectory(problem, x, run.samples, settings.samples_per_mesh, start)
     out = _outputs(reduced, ts, eta, deta)
-    out["time"] = ts
-    mu = harmonic.floquet_max(reduced, grid)
+    out["time"] = ts - start
+    mu = harmonic.floquet_max(reduced, grid, problem.modes)
     finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)
     out["status"] = jnp.where(~finite, NON_FINITE, jnp.where(
         residual > settings.harmonic_tol, UNCONVERGED,

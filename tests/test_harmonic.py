@@ -51,11 +51,21 @@ AGREEMENT = [
 def test_agrees_with_the_time_engine(case, rpm, overrides, tolerance):
     system = _system(case, **overrides)
     harmonic = gj.simulate(system, rpm=rpm, method="harmonic")
-    reference = gj.simulate(system, rpm=rpm, **REFERENCE).summary()
+    time = gj.simulate(system, rpm=rpm, **REFERENCE)
     assert harmonic.method == "harmonic" and harmonic.residual <= 1e-10
     assert harmonic.floquet_max < 1
-    summary = harmonic.summary()
-    for key in STATISTICS:
+    summary, reference = harmonic.summary(), time.summary()
+    keys = STATISTICS
+    if system.pairs[0].helix_angle == 0:
+        # A spur pair's kg jumps on samples (a line enters at each mesh period's start): there
+        # round-off puts each engine's sample on either side, so the mesh force compares on
+        # the other samples (most of them).
+        same = np.isclose(harmonic.mesh_stiffness, time.mesh_stiffness, rtol=1e-12)
+        assert same.mean() > 0.9
+        forces = [harmonic.rms(r.mesh_force[same]) for r in (harmonic, time)]
+        assert _relative(*forces) < tolerance
+        keys = tuple(k for k in keys if k != "mesh_force_rms_n")
+    for key in keys:
         assert np.all(_relative(summary[key], reference[key]) < tolerance), key
 
 
