@@ -1,4 +1,4 @@
-"""The periodic steady state by harmonic balance (docs/theory.md §16).
+"""The periodic steady state by harmonic balance (docs/theory.md §13.2).
 
 The reduced equations of ``_dynamics`` are solved for their periodic response directly:
 η is a truncated Fourier series, the state's time-varying loads are evaluated on a grid of
@@ -460,7 +460,7 @@ UNSTABLE = 1e-6
 
 def floquet_max(reduced, g: Grid, modes=None):
     """The largest Floquet multiplier modulus |μ| of the variational equations over one
-    mesh period Tm (docs/theory.md §16.4): ξ̇ = (A0 + ΔA(t)) ξ, ξ = (η, η̇),
+    mesh period Tm (docs/theory.md §13.4): ξ̇ = (A0 + ΔA(t)) ξ, ξ = (η, η̇),
     A0 = [[0, I], [−K, −D]], ΔA = −Σp (kg,p(t) − k̄g,p) [0; Vp][Vp; 0]ᵀ with the grid's
     band-limited kg. The monodromy is the product of Strang steps
     exp(A0 h/2) exp(ΔA h) exp(A0 h/2), in A0's eigenvectors (``_state_modes``, or

@@ -65,7 +65,7 @@ class Settings:
 
     ``method``: how the steady state is found — "time" (integrate the transient until it
     has decayed, with the settings above) or "harmonic" (solve for the periodic response
-    directly by harmonic balance, ``gearjax._harmonic``; docs/theory.md §16). For
+    directly by harmonic balance, ``gearjax._harmonic``; docs/theory.md §13.2). For
     "harmonic": ``harmonics`` the retained mesh harmonics H (None: the rule of
     ``harmonic_count``) and ``harmonic_tol`` the Newton residual, relative to the forcing.
     """

@@ -2,7 +2,7 @@
 variational equations of the time-varying mesh stiffness, the map of parametric instability.
 
 The test needs only the monodromy matrix over one mesh period (``_harmonic.floquet_max``;
-docs/theory.md §16.4), not the steady state: each point is one modal reduction
+docs/theory.md §13.4), not the steady state: each point is one modal reduction
 (``_dynamics.reduce``) and a product of matrix exponentials, vmapped over the speeds and,
 with a parameter axis, over its values (set by ``apply_overrides`` inside the vmapped
 function, as ``_grid`` sets a grid's parameters). The plan (retained modes, the harmonic
