@@ -288,6 +288,14 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
         # settling time is the longer of the two rules of ``_time_grid``.
         settle = max(settings.settle_revolutions * revolution, settings.settle_time_constants / decay)
         span = settle + (3 + revolutions) * revolution
+        needed = STEPS_PER_CUTOFF_PERIOD * cutoff * span
+        if needed > MAX_STEPS:
+            raise ModelError(
+                f"the hunting period is {revolutions} revolutions of the driving gear "
+                f"({revolution * revolutions:.3g} s at {rad_per_s_to_rpm(speeds.min() * ratio):g} "
+                f"rpm): the time engine would need about {needed:.2g} integration steps, more "
+                f"than the {MAX_STEPS:,} a run is given; use method='harmonic' (its cost does not "
+                "depend on the hunting period), or set max_steps")
         max_steps = int(min(MAX_STEPS, 200 * cutoff * span + 20_000))
     return Plan(n_rigid, n_keep, max_steps, revolutions, samples, cross_coupled(system))
 

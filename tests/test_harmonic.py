@@ -174,3 +174,9 @@ def test_bad_settings_are_refused_before_compiling():
         Settings(method="harmonic", harmonic_tol=1)
     with pytest.raises(gj.ModelError, match="method = 'fourier'; valid values: time, harmonic"):
         Settings(method="fourier")
+
+
+def test_a_hunting_period_beyond_the_time_engine_is_refused_with_the_way_out():
+    system = _system("yu2017", pair__teeth_driving=97, pair__teeth_driven=101)
+    with pytest.raises(gj.ModelError, match=r"hunting period is 101 revolutions.*method='harmonic'"):
+        gj.simulate(system, rpm=30)
