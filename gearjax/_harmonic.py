@@ -229,10 +229,10 @@ class Problem:
         self.shape = (2, *g.coefficients, n)
         self.omega = angular_frequencies(reduced, g)
         phase, self.angles = _sample_angles(reduced, g)
-        series = [mesh_series(reduced, g, p) for p in range(len(reduced.system.pairs))]
+        self.series = [mesh_series(reduced, g, p) for p in range(len(reduced.system.pairs))]
         # every pair's mesh phase is the first pair's (one-pair systems)
-        self.kg = jnp.stack([_series_at(k, phase) for k, _ in series])  # (pairs, nm)
-        self.kge = jnp.stack([_series_at(e, phase) for _, e in series])
+        self.kg = jnp.stack([_series_at(k, phase) for k, _ in self.series])  # (pairs, nm)
+        self.kge = jnp.stack([_series_at(e, phase) for _, e in self.series])
         self.stiffness = _stiffness(reduced)
         self.modes = _state_modes(self.stiffness, reduced.damping)
         # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
@@ -458,24 +458,25 @@ UNSTABLE = 1e-6
 (an undamped mode that no load reaches has |μ| = 1 to round-off)."""
 
 
-def floquet_max(reduced, g: Grid, modes=None):
+def floquet_max(reduced, g: Grid, problem: Problem | None = None):
     """The largest Floquet multiplier modulus |μ| of the variational equations over one
     mesh period Tm (docs/theory.md §13.4): ξ̇ = (A0 + ΔA(t)) ξ, ξ = (η, η̇),
     A0 = [[0, I], [−K, −D]], ΔA = −Σp (kg,p(t) − k̄g,p) [0; Vp][Vp; 0]ᵀ with the grid's
     band-limited kg. The monodromy is the product of Strang steps
-    exp(A0 h/2) exp(ΔA h) exp(A0 h/2), in A0's eigenvectors (``_state_modes``, or
-    ``modes`` given): exp(A0 h/2) is diagonal there and exp(ΔA h) = I + ΔA h exactly
-    (ΔA² = 0), so a step costs O(n²). The eccentricity terms (of order e Ω² m, periodic
-    over the hunting period, not Tm) are left out: the test is the parametric stability of
+    exp(A0 h/2) exp(ΔA h) exp(A0 h/2) in A0's eigenvectors (``_state_modes``; a
+    ``problem`` of the same design and speed lends its own, and its kg series), where
+    exp(A0 h/2) is diagonal and exp(ΔA h) = I + ΔA h exactly (ΔA² = 0): a step costs O(n²).
+    The eccentricity terms (of order e Ω² m, periodic over the hunting period, not Tm) are
+    left out: the test is the parametric stability of
     the mesh, which decides it."""
     r = reduced
     pair = r.system.pairs[0]
     n = r.frequencies.shape[0]
-    left, s, right = modes if modes is not None else _state_modes(_stiffness(r), r.damping)
+    left, s, right = problem.modes if problem else _state_modes(_stiffness(r), r.damping)
     wm = jnp.abs(r.spins[pair.driving]) * pair.teeth[0]  # mesh angular frequency
     h = 2 * jnp.pi / wm / FLOQUET_STEPS
     phases = 2 * np.pi * (np.arange(FLOQUET_STEPS) + 0.5) / FLOQUET_STEPS
-    series = [mesh_series(r, g, p) for p in range(len(r.system.pairs))]
+    series = problem.series if problem else [mesh_series(r, g, p) for p in range(len(r.system.pairs))]
     kg = jnp.stack([_series_at(k, phases) for k, _ in series]) - r.mean_kg[:, None]
     # ΔA = −Σ Δkg b cᵀ, b = [0; Vp], c = [Vp; 0]: in eigen-coordinates u = V⁻¹ b, w = Vᵀ c
     u = right @ r.mesh_modal.T  # (2n, pairs): V⁻¹'s force columns on Vp

@@ -205,7 +205,7 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     eta, deta = harmonic.trajectory(problem, x, run.samples, settings.samples_per_mesh, start)
     out = _outputs(reduced, ts, eta, deta)
     out["time"] = ts - start
-    mu = harmonic.floquet_max(reduced, grid, problem.modes)
+    mu = harmonic.floquet_max(reduced, grid, problem)
     finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)
     out["status"] = jnp.where(~finite, NON_FINITE, jnp.where(
         residual > settings.harmonic_tol, UNCONVERGED,
