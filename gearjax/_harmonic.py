@@ -246,6 +246,13 @@ class Problem:
             self.angles.reshape(-1, self.angles.shape[-1]), reduced.gear_static[:, 2])
         self.eccentricity_slope = (jnp.moveaxis(slope, 0, -1).reshape(slope.shape[1:] + g.shape)
                                    * self.kg[:, None, None, None, :])  # (pairs, disks, n2, n1, nm)
+        # and the θ̈z terms' coefficients m e (−sin Φ, cos Φ) (Eq. 28), (2, disks, n2, n1, nm)
+        disks = reduced.system.disks
+        phase = (self.angles + reduced.gear_static[:, 2]
+                 + jnp.stack([d.eccentricity_phase for d in disks]))
+        self.mass_rows = jnp.moveaxis(eccentricity_mass_row(
+            jnp.stack([d.mass for d in disks]), jnp.stack([d.eccentricity for d in disks]),
+            phase), -1, 1) if coupling == "full" else None
 
     @staticmethod
     def complex(x):
@@ -327,22 +334,31 @@ class Problem:
         return self.real(_hermitian(r) + (q - h))
 
     def mesh_jacobian(self, x):
-        """J̃ x: the Newton matrix without the eccentricity inertia terms' derivatives — the
-        time-invariant part, the parametric mesh stiffness (kg − k̄g) VpVpᵀ and the mesh
-        excitation's θz slope. The dropped terms are of order e Ω² m / k̄g (below 1e-6 of
-        the mesh term), so Newton's method on J̃ converges in as many steps as on the full
-        matrix, at a fraction of a matvec."""
+        """J̃ x: the Newton matrix at the static twist without the eccentricity forces'
+        derivatives in θz and θ̇z — the time-invariant part, the parametric mesh stiffness
+        (kg − k̄g) VpVpᵀ, the mesh excitation's θz slope (e/Rb of the mesh stiffness) and the
+        θ̈z terms (e √(m/Ip) of the inertia). The dropped terms are of order e Ω² m / k̄g
+        (below 1e-6 of the mesh term), so Newton's method on J̃ converges in as many steps as
+        on the full matrix, at a fraction of a matvec."""
         r = self.reduced
         q = self.complex(x)
         h = _hermitian(q)
-        pairs = len(r.system.pairs)
-        s = self._synthesise(jnp.moveaxis(
-            jnp.concatenate([h @ r.mesh_modal.T, h @ r.gear_rows[:, 2].T], axis=-1), -1, 0))
-        delta, theta = s[:pairs], s[pairs:]  # (pairs | disks, n2, n1, nm)
-        mesh = ((self.kg - r.mean_kg[:, None])[:, None, None, :] * delta
-                - jnp.einsum("pd...,d...->p...", self.eccentricity_slope, theta))
-        mesh = jnp.moveaxis(self._analyse(mesh), 0, -1)
-        return self.real(_hermitian(self.time_invariant(h) + mesh @ r.mesh_modal) + (q - h))
+        pairs, disks = len(r.system.pairs), len(r.system.disks)
+        w = self.omega[..., None]
+        scalars = [h @ r.mesh_modal.T, h @ r.gear_rows[:, 2].T]
+        if self.mass_rows is not None:
+            scalars.append((-(w**2) * h) @ r.gear_rows[:, 2].T)
+        s = self._synthesise(jnp.moveaxis(jnp.concatenate(scalars, axis=-1), -1, 0))
+        delta, theta = s[:pairs], s[pairs:pairs + disks]  # (pairs | disks, n2, n1, nm)
+        loads = [(self.kg - r.mean_kg[:, None])[:, None, None, :] * delta
+                 - jnp.einsum("pd...,d...->p...", self.eccentricity_slope, theta)]
+        directions = [r.mesh_modal]
+        if self.mass_rows is not None:
+            loads.append((self.mass_rows * s[pairs + disks:]).reshape(-1, *self.g.shape))
+            directions += [r.gear_rows[:, 0], r.gear_rows[:, 1]]
+        hat = jnp.moveaxis(self._analyse(jnp.concatenate(loads)), 0, -1)
+        return self.real(_hermitian(self.time_invariant(h) + hat @ jnp.concatenate(directions))
+                         + (q - h))
 
     def precondition(self, x):
         """B(ω)⁻¹ on the real coefficients (``_state_modes``); the identity on the non-real part."""
