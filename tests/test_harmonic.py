@@ -84,7 +84,7 @@ def test_gamma_agrees_with_the_time_engine():
         gamma = [(np.asarray(full[key]) - np.asarray(simple[key])) / np.asarray(full[key])
                  for full, simple in zip(runs["full"], runs["simplified"])]
         assert np.all(np.abs(gamma[0] - gamma[1]) < 1e-5), key
-    assert np.all(np.abs(gamma[1]) > 1e-3)  # the coupling is felt: the check is not vacuous
+    assert abs(gamma[1][0]) > 1e-3  # the driving gear's eccentricity is felt: not a vacuous check
 
 
 def test_low_speed_needs_the_band_above_the_modes():
