@@ -458,17 +458,23 @@ def mesh_state(reduced: Reduced, t, theta):
     angles = reduced.spins * t
     kgs, excitations = [], []
     for p, pair in enumerate(system.pairs):
-        geometry = reduced.geometries[p]
-        xi = mesh_position(t, pair, geometry, reduced.spins[pair.driving])
-        length, integral = contact_integrals(xi, pair, geometry, reduced.misalignment[p])
-        local_error = integral / length
-        if pair.stiffness_model == "constant":
-            kg = reduced.mean_kg[p] + 0.0 * xi
-        else:
-            kg = reduced.contact_stiffness[p] * length  # k0 L(ξ), Eq. 27
+        xi = mesh_position(t, pair, reduced.geometries[p], reduced.spins[pair.driving])
+        kg, local_error = contact_state(reduced, p, xi)
         kgs.append(kg)
         excitations.append(kg * (local_error + eccentricity_mesh_error(reduced, p, angles, theta)))
     return jnp.stack(kgs), jnp.stack(excitations)
+
+
+def contact_state(reduced: Reduced, p: int, xi):
+    """kg(ξ) [N/m] and the contact-length-weighted mean ē(ξ) [m] of the profile errors and
+    misalignment of pair ``p`` at mesh position ξ (Eq. 21-e, 25, 27)."""
+    pair = reduced.system.pairs[p]
+    length, integral = contact_integrals(xi, pair, reduced.geometries[p], reduced.misalignment[p])
+    if pair.stiffness_model == "constant":
+        kg = reduced.mean_kg[p] + 0.0 * xi
+    else:
+        kg = reduced.contact_stiffness[p] * length  # k0 L(ξ), Eq. 27
+    return kg, integral / length
 
 
 def eccentricity_mesh_error(reduced: Reduced, p: int, angles, theta):

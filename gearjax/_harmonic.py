@@ -9,7 +9,8 @@ frequency, B(ω) = Λ + PᵀSP − ω² + iωD.
 
 The torus (``Grid``): the response of a pair holds the mesh harmonics m·ωm and, around
 each, low shaft orders from the eccentricities, j1|Ω1| + j2|Ω2|. The unknowns are the
-coefficients Q(j2, j1, m), m ≤ H, |j| ≤ ``SHAFT_ORDERS``, on independent angles — the mesh
+coefficients Q(j2, j1, m), m ≤ H, |j| ≤ ``SHAFT_ORDERS`` or ``TORUS_ORDERS``, on independent
+angles — the mesh
 phase φm (kg and the profile errors are periodic in it) and the shaft angles (each disk's
 eccentricity turns with its shaft) — so that neither the many shaft orders between mesh
 harmonics nor the hunting period enter the cost. Along the physical trajectory
@@ -41,15 +42,20 @@ import jax.numpy as jnp
 import jax.scipy.sparse.linalg as jsl
 import numpy as np
 
-from ._dynamics import eccentricity_mesh_error, hunting_revolutions
-from ._excitation import contact_integrals, eccentricity_force, eccentricity_mass_row
+from ._dynamics import contact_state, eccentricity_mesh_error, hunting_revolutions
+from ._excitation import eccentricity_force, eccentricity_mass_row
 
 ONE_BASE_MAX = 4
 """Hunting periods up to this many driving-gear revolutions use one shaft angle."""
 
 SHAFT_ORDERS = 2
-"""Retained shaft orders |j| about each mesh harmonic (of each shaft's own speed): the
-eccentricities give the first, their coupling through θz the second."""
+"""Retained orders |j| of one shaft angle about each mesh harmonic: the eccentricities give
+the first, their coupling through θz the second (with one shaft angle both gears' products)."""
+
+TORUS_ORDERS = 1
+"""Retained orders |j1|, |j2| of each of two shaft angles: the first, and the products of
+both gears' eccentricities (j1, j2) = (±1, ±1); the orders ±2 of one gear, second order in
+its own eccentricity, are left out (49/51 teeth at 6000 rpm: within 1e-6 of the time engine)."""
 
 FINE = 4096
 """Samples of one mesh period for kg's and kg·ē's Fourier coefficients."""
@@ -117,7 +123,7 @@ def grid(system, harmonics: int) -> Grid:
         orders = tuple((1, r) if d.shaft == shafts[0] else (1, driven_order)
                        if d.shaft == shafts[1] else (0, 0) for d in system.disks)
     else:
-        shaft_orders = (SHAFT_ORDERS, SHAFT_ORDERS)
+        shaft_orders = (TORUS_ORDERS, TORUS_ORDERS)
         orders = tuple((1, 1) if d.shaft == shafts[0] else (2, 1) if d.shaft == shafts[1]
                        else (0, 0) for d in system.disks)
         r = 1
@@ -183,15 +189,27 @@ def mesh_series(reduced, g: Grid, p: int = 0):
     """Complex Fourier coefficients c_m, m = 0 … ``mesh_band``, of kg(ξ) and of the mesh
     excitation kg·ē(ξ) over one mesh period (Eq. 21-e, 25, 27): f(ξ) = Re Σ (2 − δm0) c_m
     e^{2πi m ξ/pbt}. From ``FINE`` midpoint samples, once per design."""
-    pair = reduced.system.pairs[p]
-    geometry = reduced.geometries[p]
     u = (np.arange(FINE) + 0.5) / FINE
-    length, integral = jax.vmap(lambda xi: contact_integrals(
-        xi, pair, geometry, reduced.misalignment[p]))(geometry.base_pitch * u)
-    kg = (reduced.mean_kg[p] + 0.0 * length if pair.stiffness_model == "constant"
-          else reduced.contact_stiffness[p] * length)
+    kg, error = jax.vmap(lambda xi: contact_state(reduced, p, xi))(reduced.geometries[p].base_pitch * u)
     basis = jnp.asarray(np.exp(-2j * np.pi * np.outer(np.arange(g.mesh_band + 1), u)) / FINE)
-    return basis @ kg, basis @ (kg * integral / length)
+    return basis @ kg, basis @ (kg * error)
+
+
+def sampled_mesh_state(reduced, ts, theta, per_mesh: int):
+    """``_dynamics.mesh_state`` at samples t_k = start + k Tm/``per_mesh`` (start whole
+    revolutions): kg and the profile and misalignment error at the ``per_mesh`` mesh phases
+    the samples repeat, the eccentricity's ē_e at every sample; so the cost of a hunting
+    period's outputs does not grow with its length."""
+    phase = np.arange(ts.shape[0]) % per_mesh
+    angles = reduced.spins[None, :] * ts[:, None]
+    kgs, excitations = [], []
+    for p in range(len(reduced.system.pairs)):
+        xi = reduced.geometries[p].base_pitch * np.arange(per_mesh) / per_mesh
+        kg, error = jax.vmap(lambda x, p=p: contact_state(reduced, p, x))(xi)
+        ecc = jax.vmap(lambda a, th, p=p: eccentricity_mesh_error(reduced, p, a, th))(angles, theta)
+        kgs.append(kg[phase])
+        excitations.append(kg[phase] * (error[phase] + ecc))
+    return jnp.stack(kgs, axis=1), jnp.stack(excitations, axis=1)
 
 
 def _series_at(coeff, phase):

@@ -144,13 +144,17 @@ class Plan:
     grid: harmonic.Grid | None = None
 
 
-def _outputs(reduced, ts, eta, deta):
-    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times."""
+def _outputs(reduced, ts, eta, deta, mesh=None):
+    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times; ``mesh(ts,
+    theta)`` gives kg and the mesh excitation there (default: ``mesh_state`` at each)."""
     system = reduced.system
     pair = system.pairs[0]
     geometry, rotation, _ = pair_state(system, pair)
     theta = eta @ reduced.gear_rows[:, 2].T + reduced.gear_static[:, 2]  # (time, disks)
-    kg, excitation = jax.vmap(lambda t, th: mesh_state(reduced, t, th))(ts, theta)
+    if mesh is None:
+        kg, excitation = jax.vmap(lambda t, th: mesh_state(reduced, t, th))(ts, theta)
+    else:
+        kg, excitation = mesh(ts, theta)
     delta = eta @ reduced.mesh_modal[0] + reduced.static_approach[0]
     ddelta = deta @ reduced.mesh_modal[0]
     force = -(kg[:, 0] * delta - excitation[:, 0] + reduced.mesh_damping[0] * ddelta)
@@ -203,7 +207,8 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     # (a spur pair's contact-length kg jumps on samples)
     start, ts = _time_grid(system, reduced, settings, run)
     eta, deta = harmonic.trajectory(problem, x, run.samples, settings.samples_per_mesh, start)
-    out = _outputs(reduced, ts, eta, deta)
+    out = _outputs(reduced, ts, eta, deta, lambda ts, theta: harmonic.sampled_mesh_state(
+        reduced, ts, theta, settings.samples_per_mesh))
     out["time"] = ts - start
     mu = harmonic.floquet_max(reduced, grid, problem)
     finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)
