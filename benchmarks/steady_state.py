@@ -23,19 +23,9 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from gradients import NAMES  # the 8 parameters of benchmarks/gradients.py
 
 import gearjax as gj
-
-NAMES = (
-    "pair.profile_error_um",
-    "pair.profile_error_phase_deg",
-    "gear.driving.eccentricity_um",
-    "pair.helix_angle_deg",
-    "pair.face_width_mm",
-    "damping.ratio",
-    "bearing.*.radial_stiffness_n_per_m",
-    "pair.stiffness_per_length_n_per_m2",
-)
 
 
 def timed(fn):
