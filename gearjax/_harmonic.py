@@ -10,10 +10,9 @@ frequency, B(ω) = Λ + PᵀSP − ω² + iωD.
 The torus (``Grid``): the response of a pair holds the mesh harmonics m·ωm and, around
 each, low shaft orders from the eccentricities, j1|Ω1| + j2|Ω2|. The unknowns are the
 coefficients Q(j2, j1, m), m ≤ H, |j| ≤ ``SHAFT_ORDERS`` or ``TORUS_ORDERS``, on independent
-angles — the mesh
-phase φm (kg and the profile errors are periodic in it) and the shaft angles (each disk's
-eccentricity turns with its shaft) — so that neither the many shaft orders between mesh
-harmonics nor the hunting period enter the cost. Along the physical trajectory
+angles — the mesh phase φm (kg and the profile errors are periodic in it) and the shaft angles
+(each disk's eccentricity turns with its shaft) — so that neither the many shaft orders
+between mesh harmonics nor the hunting period enter the cost of the solve. Along the physical trajectory
 φm = ωm t, α = |Ω| t the torus solution is the periodic steady state; the retained
 (j2, j1, m) have distinct physical frequencies while |j| is small against the teeth.
 - one shaft angle β = |Ω1| t / r when the tooth pairing repeats after r ≤ ``ONE_BASE_MAX``
