@@ -164,7 +164,7 @@ def test_stability_map_matches_the_time_response():
     growth = _free_growth(system, 9500)
     assert np.all(growth > 2)
     assert abs(np.log(growth[-1]) / 10 - np.log(mu[9500])) < 0.1 * np.log(mu[9500])
-    assert np.all(_free_growth(system, 10500, periods=100) < 1.1)
+    assert np.all(_free_growth(system, 10500, windows=3, periods=60) < 1.1)
 
 
 def test_bad_settings_are_refused_before_compiling():
