@@ -3,7 +3,7 @@ variational equations of the time-varying mesh stiffness, the map of parametric 
 
 The test needs only the monodromy matrix over one mesh period (``_harmonic.floquet_max``;
 docs/theory.md §13.4), not the steady state: each point is one modal reduction
-(``_dynamics.reduce``) and a product of matrix exponentials, vmapped over the speeds and,
+(``_dynamics.reduce``) and one monodromy over a mesh period, vmapped over the speeds and,
 with a parameter axis, over its values (set by ``apply_overrides`` inside the vmapped
 function, as ``_grid`` sets a grid's parameters). The plan (retained modes, the harmonic
 grid whose band-limited kg enters the test) is fixed once, by ``_simulate.plan`` with
