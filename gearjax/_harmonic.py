@@ -250,6 +250,13 @@ class Problem:
         # every pair's mesh phase is the first pair's (one-pair systems)
         self.kg = jnp.stack([_series_at(k, phase) for k, _ in self.series])  # (pairs, nm)
         self.kge = jnp.stack([_series_at(e, phase) for _, e in self.series])
+        # kg and kg·ē at every sample (pairs, samples), and the loads' modal directions
+        # (V0 per pair, each disk's x and y): fixed for the solve, used by every residual
+        pairs = len(reduced.system.pairs)
+        self.mesh_samples = [jnp.broadcast_to(f[:, None, None, :], (pairs, *g.shape)).reshape(pairs, -1)
+                             for f in (self.kg, self.kge)]
+        rows = reduced.gear_rows
+        self.directions = jnp.concatenate([reduced.mesh_modal, rows[:, 0], rows[:, 1]])
         self.stiffness = _stiffness(reduced)
         self.modes = _state_modes(self.stiffness, reduced.damping)
         # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
@@ -333,14 +340,10 @@ class Problem:
                 fx, fy = fx - mx * accel, fy - my * accel
             return jnp.concatenate([mesh, fx, fy])
 
-        grid_shape = self.g.shape
-        kg = jnp.broadcast_to(self.kg[:, None, None, :], (pairs, *grid_shape)).reshape(pairs, -1)
-        kge = jnp.broadcast_to(self.kge[:, None, None, :], (pairs, *grid_shape)).reshape(pairs, -1)
         grid_loads = jax.vmap(point, in_axes=(0, 0, 0, 0, 0, 1, 1), out_axes=-1)(
-            self.angles.reshape(-1, disks), delta, theta, rate, accel, kg, kge)
-        hat = jnp.moveaxis(self._analyse(grid_loads.reshape(-1, *grid_shape)), 0, -1)
-        directions = jnp.concatenate([r.mesh_modal, rows[:, 0], rows[:, 1]])  # (loads, n)
-        return hat @ directions
+            self.angles.reshape(-1, disks), delta, theta, rate, accel, *self.mesh_samples)
+        hat = jnp.moveaxis(self._analyse(grid_loads.reshape(-1, *self.g.shape)), 0, -1)
+        return hat @ self.directions
 
     def residual(self, x):
         """R(Q), with the imaginary part of a real signal's m = 0 coefficients (which no

@@ -151,12 +151,17 @@ def test_teeth_group_designs_by_plan():
         np.testing.assert_array_equal(group.pairs[:, 0], [k, 2 + k])
 
 
-def test_failed_points_are_nan_and_named():
-    system = gj.load_model("yu2017")
-    grid = _grid.axes(system, {EF: [5.0, 10.0]})
-    rpm = np.array([420.0, 900.0])
+def _computed_chunks():
+    """A 2-design × 2-speed grid over EF and its flat statistics, all ones: a stand-in for the
+    chunks a grid computes, to which each test adds its status codes."""
+    grid = _grid.axes(gj.load_model("yu2017"), {EF: [5.0, 10.0]})
     flat = {f"full/{k}": np.ones((2, 2, 2) if k in ("loa_rms_m", "oloa_rms_m") else (2, 2))
             for k in _grid.STATISTICS}
+    return grid, np.array([420.0, 900.0]), flat
+
+
+def test_failed_points_are_nan_and_named():
+    grid, rpm, flat = _computed_chunks()
     flat["full/status"] = np.array([[0, 0], [0, 4]])
     stats, status = _grid._assemble(grid, rpm, "full", flat)
     assert np.isnan(stats["dte_rms_m"][1, 1]) and np.all(np.isnan(stats["loa_rms_m"][1, 1]))
@@ -166,11 +171,7 @@ def test_failed_points_are_nan_and_named():
 
 
 def test_failed_harmonic_points_are_nan_and_keep_the_solver_measures(tmp_path):
-    system = gj.load_model("yu2017")
-    grid = _grid.axes(system, {EF: [5.0, 10.0]})
-    rpm = np.array([420.0, 900.0])
-    flat = {f"full/{k}": np.ones((2, 2, 2) if k in ("loa_rms_m", "oloa_rms_m") else (2, 2))
-            for k in _grid.STATISTICS}
+    grid, rpm, flat = _computed_chunks()
     flat["full/floquet_max"] = np.array([[0.9, 0.95], [1.2, 0.97]])
     flat["full/residual"] = np.array([[1e-14, 1e-3], [1e-14, 1e-14]])
     flat["full/harmonics"] = np.full((2, 2), 9)
