@@ -11,6 +11,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from . import _cache  # noqa: E402
+
+_cache.enable()  # compiled programs persist on disk: a second run loads them (docs/workflows.md)
+
 from ._assembly import Matrices as Matrices  # noqa: E402
 from ._assembly import assemble as assemble
 from ._dynamics import acceleration as acceleration  # noqa: E402

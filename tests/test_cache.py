@@ -1,0 +1,125 @@
+"""The persistent compilation cache (gearjax/_cache.py): its folder follows the environment as
+documented, `GEARJAX_CACHE=off` and a user's own JAX cache are respected, an unusable folder
+costs one line and no failure, and a second process loads what the first one wrote."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gearjax import _cache
+
+# ------------------------------------------------------------------------ the folder (no JAX)
+
+
+@pytest.fixture
+def home(tmp_path, monkeypatch):
+    """A home folder of the test's own (Path.home() reads HOME on POSIX)."""
+    monkeypatch.setenv("HOME", str(tmp_path))
+    return tmp_path
+
+
+@pytest.mark.skipif(os.name != "posix", reason="Path.home() follows HOME on POSIX only")
+@pytest.mark.parametrize("platform, environ, expected", [
+    ("linux", {}, ".cache/gearjax/jax"),
+    ("linux", {"XDG_CACHE_HOME": "/xdg"}, "/xdg/gearjax/jax"),
+    ("linux", {"XDG_CACHE_HOME": "relative"}, ".cache/gearjax/jax"),  # the XDG spec: ignored
+    ("linux", {"XDG_CACHE_HOME": ""}, ".cache/gearjax/jax"),
+    ("darwin", {"XDG_CACHE_HOME": "/xdg"}, "Library/Caches/gearjax/jax"),
+    ("win32", {"LOCALAPPDATA": "/appdata"}, "/appdata/gearjax/cache/jax"),
+    ("win32", {}, "AppData/Local/gearjax/cache/jax"),
+])
+def test_default_folder_follows_the_platform(home, platform, environ, expected):
+    assert _cache.cache_dir(environ, platform) == home / expected
+
+
+@pytest.mark.parametrize("value", ["off", "OFF", " Off ", "0", "no", "false", "None", ""])
+def test_gearjax_cache_off(value):
+    assert _cache.cache_dir({_cache.ENV: value, "XDG_CACHE_HOME": "/xdg"}, "linux") is None
+
+
+def test_gearjax_cache_moves_it(home, tmp_path, monkeypatch):
+    environ = {"XDG_CACHE_HOME": "/xdg"}
+    assert _cache.cache_dir({**environ, _cache.ENV: "/elsewhere/jax"}, "linux") == Path("/elsewhere/jax")
+    assert _cache.cache_dir({**environ, _cache.ENV: "~/c"}, "darwin") == home / "c"
+    monkeypatch.chdir(tmp_path)
+    assert _cache.cache_dir({_cache.ENV: "rel"}, "linux") == tmp_path / "rel"  # absolute
+
+
+def test_unusable_folder_is_one_line_not_a_failure(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert not _cache.usable(blocker / "jax")  # below a file: cannot be created, even as root
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("gearjax: no compilation cache:"), err
+    assert _cache.usable(tmp_path / "new" / "jax") and (tmp_path / "new" / "jax").is_dir()
+
+
+# ------------------------------------------------------------------------ in fresh processes
+
+# Counts JAX's own cache events while a small jitted function compiles and runs.
+PROBE = """
+import json, sys
+import jax, jax.numpy as jnp
+from jax import monitoring
+import gearjax
+events = []
+monitoring.register_event_listener(lambda name, **kwargs: events.append(name))
+jax.jit(lambda x: jnp.sin(x) @ x.T + 1.0)(jnp.ones((3, 3))).block_until_ready()
+print(json.dumps({
+    "dir": jax.config.jax_compilation_cache_dir,
+    "min_compile_time": jax.config.jax_persistent_cache_min_compile_time_secs,
+    "min_entry_size": jax.config.jax_persistent_cache_min_entry_size_bytes,
+    "hits": events.count("/jax/compilation_cache/cache_hits"),
+    "writes": events.count("/jax/compilation_cache/cache_misses"),
+}))
+"""
+
+
+def run_python(code: str, **env: str) -> dict:
+    """Run `code` in a fresh Python with `env` over an environment free of JAX's cache
+    variables (tests/conftest.py sets them for the suite's own cache); its printed JSON."""
+    base = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE",
+                                                                      "JAX_PERSISTENT_CACHE",
+                                                                      "GEARJAX_CACHE"))}
+    done = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def test_second_process_loads_the_first_ones_programs(tmp_path):
+    folder = tmp_path / "jax"
+    # The tiny function compiles in milliseconds: the JAX variable lowers the threshold, which
+    # also checks that gearjax keeps a threshold the user set.
+    env = {_cache.ENV: str(folder), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    first = run_python(PROBE, **env)
+    assert first["dir"] == str(folder) and first["min_compile_time"] == 0
+    assert first["min_entry_size"] == -1
+    assert first["hits"] == 0 and first["writes"] >= 1
+    assert len(list(folder.glob("*-cache"))) >= first["writes"]
+    second = run_python(PROBE, **env)
+    assert second["hits"] == first["writes"] and second["writes"] == 0
+
+
+def test_off_and_the_users_own_cache_are_respected(tmp_path):
+    ours, theirs = tmp_path / "ours", tmp_path / "theirs"
+    code = f"""
+import json, jax, gearjax
+from gearjax import _cache
+off = jax.config.jax_compilation_cache_dir
+jax.config.update("jax_compilation_cache_dir", {str(theirs)!r})
+kept = _cache.enable({{"GEARJAX_CACHE": {str(ours)!r}}})
+print(json.dumps({{"off": off, "kept": kept, "dir": jax.config.jax_compilation_cache_dir,
+                  "min_compile_time": jax.config.jax_persistent_cache_min_compile_time_secs}}))
+"""
+    out = run_python(code, GEARJAX_CACHE="off")
+    assert out["off"] is None  # GEARJAX_CACHE=off at import: no cache
+    assert out["kept"] is None and out["dir"] == str(theirs)  # the user's folder stays
+    assert out["min_compile_time"] == 1.0  # JAX's default: gearjax set nothing
+    assert not ours.exists()
