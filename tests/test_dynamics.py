@@ -50,7 +50,7 @@ def test_static_deflection_matches_static_solve_and_rigid_closed_form():
     K = np.asarray(mats.total_stiffness())
     u = np.linalg.pinv(K, rcond=1e-12) @ np.asarray(static_load(system))
     v0 = np.asarray(mats.mesh_vectors[0])
-    response = simulate(system, rpm=300.0, periods=1)
+    response = simulate(system, rpm=300.0, periods=1, method="time")
     rb1 = float(gj.pair_geometry(system.pairs[0], 1).base_radii[0])
     assert np.mean(response.dte) == pytest.approx(v0 @ u, rel=1e-6)
     assert np.mean(response.dte) == pytest.approx(-torque / (rb1 * kg), rel=2e-3)
@@ -62,7 +62,7 @@ def test_transmission_error_response_matches_frequency_response():
     |V0ᵀ (K − ω²M + iωC + iG)⁻¹ V0| kg A from a direct complex solve of the full model."""
     amplitude = 5e-6
     system = pair_system(ef=amplitude, torque=0.0, rpm=2400.0)
-    response = simulate(system, periods=2)
+    response = simulate(system, periods=2, method="time")
     mats = gj.assemble(system)
     M, K = np.asarray(mats.mass), np.asarray(mats.total_stiffness())
     lam, phi = np.linalg.eigh(np.linalg.solve(np.linalg.cholesky(M), np.linalg.solve(
@@ -95,7 +95,7 @@ def test_mesh_damper_response_matches_frequency_response():
                      for b in base.bearings)
     system = eqx.tree_at(lambda s: (s.damping, s.bearings), base,
                          (gj.Damping(mesh_ratio=zeta_m, model="mesh"), bearings))
-    response = simulate(system, periods=2)
+    response = simulate(system, periods=2, method="time")
     mats = gj.assemble(system)
     M, K, G = (np.asarray(a) for a in (mats.mass, mats.total_stiffness(),
                                        mats.gyroscopic + mats.bearing_damping))
@@ -120,15 +120,15 @@ def test_eccentric_gear_at_low_speed_transmits_its_runout():
     kinematically: DTE ≈ ē = e1 cos βb sin(Φ1 − ψ), RMS e1 cos βb/√2 (Eq. 18)."""
     e1 = 40e-6
     system = pair_system(ecc=e1, torque=50.0, rpm=60.0, helix_deg=15.0)
-    response = simulate(system)
+    response = simulate(system, method="time")
     beta_b = float(gj.pair_geometry(system.pairs[0], 1).base_helix_angle)
     assert gj_rms(response.dte) == pytest.approx(e1 * np.cos(beta_b) / np.sqrt(2), rel=2e-2)
 
 
 def test_coupled_and_simplified_agree_exactly_without_eccentricity():
     system = pair_system(ef=5e-6, helix_deg=20.0, stiffness_model="contact_length", rpm=900.0)
-    full = simulate(system, coupling="full")
-    simple = simulate(system, coupling="simplified")
+    full = simulate(system, coupling="full", method="time")
+    simple = simulate(system, coupling="simplified", method="time")
     np.testing.assert_allclose(full.dte, simple.dte, rtol=0, atol=1e-15)
     np.testing.assert_allclose(full.oloa, simple.oloa, rtol=0, atol=1e-15)
 
@@ -190,15 +190,15 @@ def test_explicit_implicit_and_scipy_integrators_agree():
 def test_modal_truncation_converges():
     system = pair_system(ecc=30e-6, ef=3e-6, helix_deg=20.0, stiffness_model="contact_length",
                          rpm=1200.0)
-    coarse = simulate(system, cutoff_hz=2000.0)
-    fine = simulate(system, cutoff_hz=8000.0)
+    coarse = simulate(system, cutoff_hz=2000.0, method="time")
+    fine = simulate(system, cutoff_hz=8000.0, method="time")
     assert coarse.modes < fine.modes
     assert gj_rms(coarse.dte) == pytest.approx(gj_rms(fine.dte), rel=5e-3)
 
 
 def test_failed_integration_raises():
     with pytest.raises(IntegrationError, match="time integration failed"):
-        simulate(pair_system(ecc=30e-6, ef=3e-6), max_steps=20)
+        simulate(pair_system(ecc=30e-6, ef=3e-6), max_steps=20, method="time")
 
 
 def test_bad_settings_are_rejected_before_compiling():

@@ -17,7 +17,7 @@ from gearjax._integrate import integrate
 from gearjax._simulate import Settings, plan
 from gearjax._units import rpm_to_rad_per_s
 
-REFERENCE = dict(rtol=1e-9, atol=1e-14, settle_time_constants=14)
+REFERENCE = dict(method="time", rtol=1e-9, atol=1e-14, settle_time_constants=14)
 """The time engine as the reference: tight tolerances, 14 time constants of settling."""
 
 STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "loa_rms_m", "oloa_rms_m")
@@ -133,7 +133,7 @@ def test_implicit_gradient_matches_central_differences():
 def _free_growth(system, rpm, windows=4, periods=10):
     """max |state| over consecutive windows of ``periods`` mesh periods of the time engine,
     from rest in the static deflection: the growth of the response per window."""
-    settings = Settings(rtol=1e-8, atol=1e-13)
+    settings = Settings(method="time", rtol=1e-8, atol=1e-13)
     system = eqx.tree_at(lambda s: s.speed, system, jnp.asarray(rpm_to_rad_per_s(rpm)))
     run = plan(system, settings)
     reduced = reduce(system, run.n_rigid, run.n_keep, run.bearing_ritz)
@@ -179,4 +179,4 @@ def test_bad_settings_are_refused_before_compiling():
 def test_a_hunting_period_beyond_the_time_engine_is_refused_with_the_way_out():
     system = _system("yu2017", pair__teeth_driving=97, pair__teeth_driven=101)
     with pytest.raises(gj.ModelError, match=r"hunting period is 101 revolutions.*method='harmonic'"):
-        gj.simulate(system, rpm=30)
+        gj.simulate(system, rpm=30, method="time")

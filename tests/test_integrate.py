@@ -19,7 +19,7 @@ from gearjax._simulate import _time_grid
 from gearjax._study import study
 
 NAMES = ("gear.driving.eccentricity_um", "damping.ratio", "shaft.*.segment[0].outer_diameter_mm")
-OPTIONS = dict(cutoff_hz=1500.0, rtol=1e-6, atol=1e-12)
+OPTIONS = dict(cutoff_hz=1500.0, rtol=1e-6, atol=1e-12, method="time")
 RPM = 1000.0
 
 

@@ -16,7 +16,8 @@ from gearjax._validation import IntegrationError, ModelError
 
 HELIX, WIDTH = "pair.helix_angle_deg", "pair.face_width_mm"
 RPM = (400.0, 500.0)
-FAST = {"cutoff_hz": 1500.0, "rtol": 1e-4, "atol": 1e-4 * 1e-6}  # as the CLI's --rtol 1e-4
+FAST = {"cutoff_hz": 1500.0, "rtol": 1e-4, "atol": 1e-4 * 1e-6,  # as the CLI's --rtol 1e-4
+        "method": "time"}
 
 
 def _quadratic(space, centre):
@@ -102,7 +103,7 @@ def test_optimise_reduces_dte_and_the_resimulation_agrees(capsys, tmp_path):
     plot = tmp_path / "optimise.png"
     code, out, err = run(capsys, "optimise", "yu2017", "--rpm", "400:500:2", "--params", f"{HELIX},{WIDTH}",
                          "--bounds", f"{HELIX}=15:30", "--bounds", f"{WIDTH}=15:30", "--steps", "2",
-                         "--learning-rate", "1", "--cutoff-hz", "1500", "--rtol", "1e-4",
+                         "--learning-rate", "1", "--cutoff-hz", "1500", "--rtol", "1e-4", "--method", "time",
                          "--json", "--plot", str(plot))
     assert code == 0, err
     data = json.loads(out)

@@ -188,7 +188,7 @@ def test_undamped_and_negatively_damped_modes_are_refused(yu):
         yu, {"damping.ratio_1": 0.05, "damping.ratio_2": 0.001}), Settings()))
     assert "a transient grows" in message
     # ζ = 1e-6 decays, but 6/(ζω1) = 1.5e3 s of settling is far beyond the step budget.
-    message = error(lambda: plan(gj.apply_overrides(yu, {"damping.ratio": 1e-6}), Settings()))
+    message = error(lambda: plan(gj.apply_overrides(yu, {"damping.ratio": 1e-6}), Settings(method="time")))
     assert f"({f1:.4g} Hz) has damping ratio 1e-06: its transient needs 1.5e+03 s" in message
     assert "integration steps" in message
 

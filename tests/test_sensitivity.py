@@ -10,7 +10,7 @@ import gearjax as gj
 from gearjax._cli import main
 
 RTOL = 1e-8  # the FD steps move the response by ~1e-4 relative: resolve it well below
-OPTIONS = dict(cutoff_hz=1500.0, rtol=RTOL, atol=RTOL * 1e-6)
+OPTIONS = dict(cutoff_hz=1500.0, rtol=RTOL, atol=RTOL * 1e-6, method="time")
 BAND = (420.0, 840.0)
 PARAMS = {  # name: central-difference step [unit of the name]
     "pair.profile_error_um": 0.01,
@@ -27,7 +27,7 @@ def test_cli_gradient_of_the_band_maximum_matches_finite_differences(capsys):
     of single ``gj.simulate`` runs there."""
     args = ["sensitivity", "yu2017", "--rpm", f"{BAND[0]}:{BAND[1]}:2", "--reduce", "max",
             "--params", ",".join(PARAMS), "--set", "pair.profile_error_phase_deg=40",
-            "--cutoff-hz", "1500", "--rtol", str(RTOL), "--json"]
+            "--cutoff-hz", "1500", "--rtol", str(RTOL), "--method", "time", "--json"]
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["rpm"] == list(BAND) and out["reduce"] == "max"
