@@ -49,7 +49,7 @@ import numpy as np
 from ._files import write_atomic
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
-from ._simulate import Plan, Settings, check_dynamics_memory, failure_reason
+from ._simulate import Plan, Settings, check_dynamics_memory, failure_reason, harmonic_groups
 from ._steady import steady_state
 from ._study import check_speeds
 from ._sweep import plan_common, progress_bar
@@ -136,7 +136,8 @@ def _group_plan(system, cont, settings, speeds) -> Plan:
 
 @dataclass(frozen=True)
 class _Group:
-    """Designs that share the discrete values (teeth), hence one plan and one compilation."""
+    """Runs that share the discrete values (teeth) and, for harmonic balance, the harmonic
+    count of their speeds (``_simulate.harmonic_groups``): one plan and one compilation."""
 
     system: object
     run: Plan
@@ -153,8 +154,10 @@ def _groups(system, grid, speeds, settings) -> list[_Group]:
     groups = []
     for key, designs in members.items():
         fixed = apply_overrides(system, {grid[i].name: grid[i].values[k] for i, k in zip(disc, key)})
-        pairs = np.array([(d, s) for d in designs for s in range(len(speeds))], dtype=np.int64)
-        groups.append(_Group(fixed, _group_plan(fixed, cont, settings, speeds), pairs))
+        run = _group_plan(fixed, cont, settings, speeds)
+        for picked, part in harmonic_groups(fixed, settings, speeds, run):  # and harmonic counts
+            pairs = np.array([(d, s) for d in designs for s in picked], dtype=np.int64)
+            groups.append(_Group(fixed, part, pairs))
     return groups
 
 
@@ -540,7 +543,8 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     share their teeth values form a group with one plan and one compiled function. A group's
     plan is computed at its corner designs (each continuous axis at its ends), taking the most
     retained modes and steps of them: a mode that crosses the cut-off only inside the ranges
-    is not detected.
+    is not detected. With ``method="harmonic"`` a group's speeds are split further by the
+    harmonic count each needs (``_harmonic.harmonic_count``, from the group's nominal design).
     """
     rpm = check_speeds(rpm)
     if coupling not in ("full", "simplified", "both"):
@@ -560,8 +564,10 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     groups = _groups(system, grid, speeds, settings)
     chunk = min(chunk, max(len(g.pairs) for g in groups))
     check_dynamics_memory(system, runs=chunk, designs=chunk)  # each run its own eigen solve
-    parts = [(group, group.pairs[start:start + chunk]) for group in groups
-             for start in range(0, len(group.pairs), chunk)]
+    # each group compiles its own shape: a small one is not padded up to the chunk
+    parts = [(group, group.pairs[start:start + size]) for group in groups
+             for size in [min(chunk, len(group.pairs))]
+             for start in range(0, len(group.pairs), size)]
     pieces, store = [None] * len(parts), None
     if output is not None:
         store = _Store(folder, _identity(system, grid, rpm, coupling, settings, chunk), len(parts))
@@ -574,7 +580,8 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     done = 0
     for i, (group, part) in enumerate(parts):
         if pieces[i] is None:
-            pieces[i] = _run_chunk(group, part, chunk, grid, speeds, settings, _couplings(coupling))
+            pieces[i] = _run_chunk(group, part, min(chunk, len(group.pairs)), grid, speeds, settings,
+                                   _couplings(coupling))
             if store is not None:
                 store.save(i, pieces[i], part)
         done += len(part)

@@ -27,18 +27,19 @@ the retained band (``mesh_series``: coefficients from ``FINE`` samples of one me
 period, once per design), and the grid holds four samples per retained harmonic, so
 the products kg·δ are Galerkin-exact in the retained band.
 
-Gradients: ``jax.lax.custom_root`` — implicit differentiation, one linear solve with
-the transposed Newton matrix, not through the iterations.
+Gradients: implicit differentiation (``_root``), one linear solve with the transposed
+Newton matrix, not through the iterations.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jax.scipy.sparse.linalg as jsl
 import numpy as np
 
 from ._dynamics import contact_state, eccentricity_mesh_error, hunting_revolutions
@@ -72,11 +73,13 @@ BAND_MARGIN = 2.0
 
 def harmonic_count(top_mode_hz: float, mesh_hz: float) -> int:
     """H: mesh harmonics reaching ``BAND_MARGIN`` × the highest retained natural frequency
-    at the lowest mesh frequency, at least ``HARMONICS_MIN``. Below its highest mode the
-    structure passes each harmonic of kg(t)·δ at full strength, and near it amplifies them
-    (yu2017 at 420 rpm, highest mode 4.5 kHz: the OLOA RMS is 14 % off the converged value
-    with 8 harmonics, 1.5e-4 with 16, 4e-5 with 24); above, inertia filters them."""
-    return max(HARMONICS_MIN, math.ceil(BAND_MARGIN * top_mode_hz / mesh_hz))
+    at the mesh frequency, at least ``HARMONICS_MIN``, rounded up to a power of two — so that
+    a speed range shares a few compiled shapes. Below its highest mode the structure passes
+    each harmonic of kg(t)·δ at full strength, and near it amplifies them (yu2017 at 420 rpm,
+    highest mode 4.5 kHz: the OLOA RMS is 14 % off the converged value with 8 harmonics,
+    1.5e-4 with 16, 4e-5 with 24); above, inertia filters them."""
+    need = max(HARMONICS_MIN, math.ceil(BAND_MARGIN * top_mode_hz / mesh_hz))
+    return 1 << (need - 1).bit_length()
 
 
 @dataclass(frozen=True)
@@ -196,18 +199,18 @@ def mesh_series(reduced, g: Grid, p: int = 0):
 
 def sampled_mesh_state(reduced, ts, theta, per_mesh: int):
     """``_dynamics.mesh_state`` at samples t_k = start + k Tm/``per_mesh`` (start whole
-    revolutions): kg and the profile and misalignment error at the ``per_mesh`` mesh phases
-    the samples repeat, the eccentricity's ē_e at every sample; so the cost of a hunting
-    period's outputs does not grow with its length."""
-    phase = np.arange(ts.shape[0]) % per_mesh
+    revolutions, whole mesh periods): kg and the profile and misalignment error at the
+    ``per_mesh`` mesh phases the samples repeat, the eccentricity's ē_e at every sample."""
+    periods = ts.shape[0] // per_mesh
     angles = reduced.spins[None, :] * ts[:, None]
     kgs, excitations = [], []
     for p in range(len(reduced.system.pairs)):
         xi = reduced.geometries[p].base_pitch * np.arange(per_mesh) / per_mesh
-        kg, error = jax.vmap(lambda x, p=p: contact_state(reduced, p, x))(xi)
+        kg, error = (jnp.tile(f, periods) for f in
+                     jax.vmap(lambda x, p=p: contact_state(reduced, p, x))(xi))
         ecc = jax.vmap(lambda a, th, p=p: eccentricity_mesh_error(reduced, p, a, th))(angles, theta)
-        kgs.append(kg[phase])
-        excitations.append(kg[phase] * (error[phase] + ecc))
+        kgs.append(kg)
+        excitations.append(kg * (error + ecc))
     return jnp.stack(kgs, axis=1), jnp.stack(excitations, axis=1)
 
 
@@ -223,27 +226,62 @@ def _stiffness(reduced):
             + reduced.cross_rows.T @ reduced.cross_skew @ reduced.cross_rows)
 
 
+def _negated(a, axis):
+    """The row of −j in place of each row j along ``axis`` (``_rows`` order 0, 1 … J, −J … −1)."""
+    a = jnp.moveaxis(a, axis, 0)
+    return jnp.moveaxis(jnp.concatenate([a[:1], a[:0:-1]]), 0, axis)
+
+
 def _hermitian(q):
     """The part of coefficients q (2J2+1, 2J1+1, H+1, …) that a real signal has: on m = 0
     the mean of q(j) and conj q(−j) (real at j = 0); elsewhere q itself."""
-    f2, f1 = ((-np.arange(k)) % k for k in q.shape[:2])  # the row of −j (``_rows`` order)
-    column = 0.5 * (q[:, :, 0] + jnp.conj(q[f2][:, f1, 0]))
-    return q.at[:, :, 0].set(column)
+    column = 0.5 * (q[:, :, :1] + jnp.conj(_negated(_negated(q[:, :, :1], 0), 1)))
+    return jnp.concatenate([column, q[:, :, 1:]], axis=2)
 
 
-class Problem:
+def _bins(a, axis, orders, size, inverse=False):
+    """Orders 0 … J, −J … −1 along ``axis`` into (``inverse``: out of) the ``size`` bins
+    of an FFT, slices and zeros rather than a scatter (or gather), which XLA runs slowly."""
+    if inverse:
+        head, tail = jnp.split(a, [orders + 1, size - orders], axis=axis)[::2]
+        return jnp.concatenate([head, tail], axis=axis)
+    head, tail = jnp.split(a, [orders + 1], axis=axis)
+    zeros = list(a.shape)
+    zeros[axis] = size - 2 * orders - 1
+    return jnp.concatenate([head, jnp.zeros(zeros, a.dtype), tail], axis=axis)
+
+
+class Problem(eqx.Module):
     """R(Q) = 0 for one design at one speed on a ``Grid``: Q the retained complex Fourier
     coefficients of η (2J2+1, 2J1+1, H+1, n), carried as a real array (2, …).
 
     R = B(ω) Q − F̂: B(ω) per retained frequency exactly, F̂ the coefficients of the state's
     time-varying loads, evaluated on the grid (alternating frequency–time). They act along a
     few load directions only — the mesh normal of each pair, each disk's x and y — so the
-    grid holds a few scalar series, not the n modal ones."""
+    grid holds a few scalar series, not the n modal ones. A pytree: its arrays, built once
+    per solve, carry the design's tangents into the implicit gradient (``solve``)."""
+
+    reduced: object
+    g: Grid = eqx.field(static=True)
+    coupling: str = eqx.field(static=True)
+    omega: jax.Array
+    angles: jax.Array
+    series: list
+    kg: jax.Array
+    kge: jax.Array
+    mesh_samples: list
+    directions: jax.Array
+    inputs: jax.Array
+    stiffness: jax.Array
+    modes: tuple
+    poles: jax.Array
+    forced: jax.Array
+    receptance: jax.Array
+    eccentricity_slope: jax.Array
+    mass_rows: jax.Array | None
 
     def __init__(self, reduced, g: Grid, coupling: str):
         self.reduced, self.g, self.coupling = reduced, g, coupling
-        n = reduced.frequencies.shape[0]
-        self.shape = (2, *g.coefficients, n)
         self.omega = angular_frequencies(reduced, g)
         phase, self.angles = _sample_angles(reduced, g)
         self.series = [mesh_series(reduced, g, p) for p in range(len(reduced.system.pairs))]
@@ -257,8 +295,16 @@ class Problem:
                              for f in (self.kg, self.kge)]
         rows = reduced.gear_rows
         self.directions = jnp.concatenate([reduced.mesh_modal, rows[:, 0], rows[:, 1]])
+        self.inputs = jnp.concatenate([reduced.mesh_modal, rows[:, 2]])  # δ, θz
         self.stiffness = _stiffness(reduced)
         self.modes = _state_modes(self.stiffness, reduced.damping)
+        # B(ω)⁻¹ on the load directions, through the state modes: the poles 1/(iω − s) and
+        # the receptances G(ω) = Dᵢₙ B(ω)⁻¹ Dₒᵤₜᵀ of the channels (δ, θz) to the loads
+        left, s, right = self.modes
+        self.poles = 1.0 / (1j * self.omega[..., None] - s)  # (2J2+1, 2J1+1, H+1, 2n)
+        self.forced = right @ self.directions.T  # (2n, loads)
+        self.receptance = jnp.einsum("ck,...k,ko->...co", self.inputs @ left, self.poles,
+                                     self.forced)
         # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
         # the one eccentricity term of J̃ (``mesh_jacobian``): e/Rb of the mesh stiffness
         pairs = range(len(reduced.system.pairs))
@@ -278,50 +324,51 @@ class Problem:
             jnp.stack([d.mass for d in disks]), jnp.stack([d.eccentricity for d in disks]),
             phase), -1, 1) if coupling == "full" else None
 
+    @property
+    def shape(self):
+        """The real unknowns (2, 2J2+1, 2J1+1, H+1, n)."""
+        return (2, *self.g.coefficients, self.reduced.frequencies.shape[0])
+
     @staticmethod
     def complex(x):
-        return x[0] + 1j * x[1]
+        return jax.lax.complex(x[0], x[1])
 
     @staticmethod
     def real(q):
         return jnp.stack([jnp.real(q), jnp.imag(q)])
 
-    def _index(self):
-        g = self.g
-        (n2, n1, _), (j2, j1) = g.shape, g.shaft_orders
-        return (_rows(j2)[:, None, None] % n2, _rows(j1)[None, :, None] % n1,
-                np.arange(g.harmonics + 1)[None, None, :])
-
     def _synthesise(self, q):
         """Samples (…, n2, n1, nm) of the series with coefficients q (…, 2J2+1, 2J1+1, H+1)."""
         g = self.g
-        size = np.prod(g.shape)
-        full = jnp.zeros(q.shape[:-3] + g.shape[:2] + (g.mesh_samples // 2 + 1,), complex)
-        full = full.at[(..., *self._index())].set(q * size, unique_indices=True)
+        (n2, n1, nm), (j2, j1) = g.shape, g.shaft_orders
+        full = _bins(_bins(q * np.prod(g.shape), -3, j2, n2), -2, j1, n1)
+        full = jnp.concatenate([full, jnp.zeros((*full.shape[:-1], nm // 2 - g.harmonics),
+                                                full.dtype)], axis=-1)
         return jnp.fft.irfftn(full, s=g.shape, axes=(-3, -2, -1))
 
     def _analyse(self, samples):
-        full = jnp.fft.rfftn(samples, axes=(-3, -2, -1)) / np.prod(self.g.shape)
-        return full[(..., *self._index())]
+        g = self.g
+        (n2, n1, _), (j2, j1) = g.shape, g.shaft_orders
+        full = jnp.fft.rfftn(samples, axes=(-3, -2, -1))[..., :g.harmonics + 1] / np.prod(g.shape)
+        return _bins(_bins(full, -3, j2, n2, inverse=True), -2, j1, n1, inverse=True)
 
     def time_invariant(self, q):
         """B(ω) Q = (K − ω²) Q + iω D Q, per retained frequency."""
         w = self.omega[..., None]
         return q @ self.stiffness.T - w**2 * q + 1j * w * (q @ self.reduced.damping.T)
 
-    def loads(self, q):
-        """F̂: the coefficients of the time-varying loads in modal coordinates at η = Σ Q e^{iωt}."""
+    def channel_loads(self, z):
+        """The coefficients (…, pairs + 2 disks) of the time-varying loads along the load
+        directions (the mesh normal of each pair, each disk's x and y) at the coefficients
+        z (…, pairs + disks) of δ per pair and θz per disk."""
         r = self.reduced
         system = r.system
+        pairs, disks = len(system.pairs), len(system.disks)
         w = self.omega[..., None]
-        rows = r.gear_rows
-        # the scalar series the loads depend on: δ per pair, θz, θ̇z, θ̈z per disk
-        scalars = jnp.concatenate([
-            q @ r.mesh_modal.T, q @ rows[:, 2].T, (1j * w * q) @ rows[:, 2].T,
-            (-(w**2) * q) @ rows[:, 2].T], axis=-1)
+        theta = z[..., pairs:]  # with θ̇z and θ̈z, the scalar series the loads depend on
+        scalars = jnp.concatenate([z, 1j * w * theta, -(w**2) * theta], axis=-1)
         s = jnp.moveaxis(self._synthesise(jnp.moveaxis(scalars, -1, 0)), 0, -1)
         s = s.reshape(-1, s.shape[-1])  # (samples, scalars)
-        pairs, disks = len(system.pairs), len(system.disks)
         delta = s[:, :pairs] + r.static_approach
         theta = s[:, pairs:pairs + disks] + r.gear_static[:, 2]
         rate = s[:, pairs + disks:pairs + 2 * disks]
@@ -342,8 +389,11 @@ class Problem:
 
         grid_loads = jax.vmap(point, in_axes=(0, 0, 0, 0, 0, 1, 1), out_axes=-1)(
             self.angles.reshape(-1, disks), delta, theta, rate, accel, *self.mesh_samples)
-        hat = jnp.moveaxis(self._analyse(grid_loads.reshape(-1, *self.g.shape)), 0, -1)
-        return hat @ self.directions
+        return jnp.moveaxis(self._analyse(grid_loads.reshape(-1, *self.g.shape)), 0, -1)
+
+    def loads(self, q):
+        """F̂: the coefficients of the time-varying loads in modal coordinates at η = Σ Q e^{iωt}."""
+        return self.channel_loads(q @ self.inputs.T) @ self.directions
 
     def residual(self, x):
         """R(Q), with the imaginary part of a real signal's m = 0 coefficients (which no
@@ -353,32 +403,60 @@ class Problem:
         r = self.time_invariant(h) - self.loads(h)
         return self.real(_hermitian(r) + (q - h))
 
-    def mesh_jacobian(self, x):
-        """J̃ x: the Newton matrix at the static twist without the eccentricity forces'
-        derivatives in θz and θ̇z — the time-invariant part, the parametric mesh stiffness
-        (kg − k̄g) VpVpᵀ, the mesh excitation's θz slope (e/Rb of the mesh stiffness) and the
-        θ̈z terms (e √(m/Ip) of the inertia). The dropped terms are of order e Ω² m / k̄g
-        (below 1e-6 of the mesh term), so Newton's method on J̃ converges in as many steps as
-        on the full matrix, at a fraction of a matvec."""
+    def channel_jacobian(self, z):
+        """J̃'s time-varying part on the load channels: the load coefficients (…, pairs +
+        2 disks) of the linearised loads at channel coefficients z (…, pairs + disks) — the
+        parametric mesh stiffness (kg − k̄g) on δ, the mesh excitation's θz slope (e/Rb of
+        the mesh stiffness) and the θ̈z terms (e √(m/Ip) of the inertia). Left out: the
+        eccentricity forces' derivatives in θz and θ̇z, of order e Ω² m / k̄g (below 1e-6 of
+        the mesh term), so that Newton's method on J̃ converges in as many steps as on the
+        full matrix, at a fraction of a matvec."""
         r = self.reduced
-        q = self.complex(x)
-        h = _hermitian(q)
         pairs, disks = len(r.system.pairs), len(r.system.disks)
-        w = self.omega[..., None]
-        scalars = [h @ r.mesh_modal.T, h @ r.gear_rows[:, 2].T]
-        if self.mass_rows is not None:
-            scalars.append((-(w**2) * h) @ r.gear_rows[:, 2].T)
-        s = self._synthesise(jnp.moveaxis(jnp.concatenate(scalars, axis=-1), -1, 0))
+        if self.mass_rows is not None:  # and θ̈z
+            z = jnp.concatenate([z, -(self.omega[..., None] ** 2) * z[..., pairs:]], axis=-1)
+        s = self._synthesise(jnp.moveaxis(z, -1, 0))
         delta, theta = s[:pairs], s[pairs:pairs + disks]  # (pairs | disks, n2, n1, nm)
         loads = [(self.kg - r.mean_kg[:, None])[:, None, None, :] * delta
                  - jnp.einsum("pd...,d...->p...", self.eccentricity_slope, theta)]
-        directions = [r.mesh_modal]
         if self.mass_rows is not None:
             loads.append((self.mass_rows * s[pairs + disks:]).reshape(-1, *self.g.shape))
-            directions += [r.gear_rows[:, 0], r.gear_rows[:, 1]]
         hat = jnp.moveaxis(self._analyse(jnp.concatenate(loads)), 0, -1)
-        return self.real(_hermitian(self.time_invariant(h) + hat @ jnp.concatenate(directions))
-                         + (q - h))
+        return jnp.concatenate([hat, jnp.zeros((*hat.shape[:-1], 2 * disks * (self.mass_rows is None)),
+                                               hat.dtype)], axis=-1)
+
+    def mesh_jacobian(self, x):
+        """J̃ x on the modal coefficients (``channel_jacobian``), for the gradients' solve."""
+        q = self.complex(x)
+        h = _hermitian(q)
+        hat = self.channel_jacobian(h @ self.inputs.T)
+        return self.real(_hermitian(self.time_invariant(h) + hat @ self.directions) + (q - h))
+
+    def channel_residual(self, z):
+        """Rc(z) = z − G(ω) F̂(z) on the channel coefficients z (real, (2, …, pairs + disks)),
+        and F̂(z): the periodic steady state in the channels alone (docs/theory.md §13.2),
+        η = B(ω)⁻¹ Dₒᵤₜᵀ F̂ (``recover``) wherever Rc = 0. The identity on the non-real part."""
+        c = self.complex(z)
+        h = _hermitian(c)
+        loads = self.channel_loads(h)
+        r = h - jnp.einsum("...co,...o->...c", self.receptance, loads)
+        return self.real(_hermitian(r) + (c - h)), loads
+
+    def channel_matrix(self, z):
+        """Rc's Newton matrix I + G(ω) J̃c (``channel_jacobian``) on real channel coefficients."""
+        c = self.complex(z)
+        h = _hermitian(c)
+        r = h + jnp.einsum("...co,...o->...c", self.receptance, self.channel_jacobian(h))
+        return self.real(_hermitian(r) + (c - h))
+
+    def recover(self, loads):
+        """The real modal coefficients η̂ = B(ω)⁻¹ Dₒᵤₜᵀ F̂ of the load coefficients F̂."""
+        left = self.modes[0]
+        return self.real(_hermitian(((loads @ self.forced.T) * self.poles) @ left.T))
+
+    @property
+    def channel_shape(self):
+        return (*self.shape[:-1], self.inputs.shape[0])
 
     def precondition(self, x):
         """B(ω)⁻¹ on the real coefficients (``_state_modes``); the identity on the non-real part."""
@@ -406,84 +484,149 @@ def _state_modes(stiffness, damping):
 RESTART = 30
 """GMRES restart length (Krylov vectors kept)."""
 
+CYCLES = 3
+"""GMRES restarts at most."""
+
 
 def _gmres(matvec, b, preconditioner, tol):
-    """matvec⁻¹ b by restarted GMRES to relative ``tol``, on the problem scaled to O(1)
-    (jax.scipy's GMRES treats tiny Krylov vectors as a breakdown, and modal amplitudes are
-    ~1e-9)."""
-    rho = jnp.maximum(jnp.linalg.norm(b), 1e-300)
-    sigma = jnp.maximum(jnp.linalg.norm(preconditioner(b)), 1e-300)
-    y, _ = jsl.gmres(lambda y: matvec(sigma * y) / rho, b / rho,
-                     M=lambda v: preconditioner(rho * v) / sigma, tol=tol, atol=0.0,
-                     restart=RESTART, maxiter=3, solve_method="incremental")
-    return sigma * y
+    """x = A⁻¹ b by right-preconditioned restarted GMRES (Arnoldi with classical Gram–Schmidt
+    twice, Givens rotations), to ‖b − A x‖ ≤ ``tol`` ‖b‖: at most ``CYCLES`` cycles of
+    ``RESTART`` steps. Written out rather than jax.scipy's, whose breakdown test mistakes the
+    ~1e-9 modal amplitudes for zero and which takes twice as long to compile."""
+    shape, m = b.shape, RESTART
+    bound = tol * jnp.linalg.norm(b)
+
+    def safe(x):
+        return jnp.where(x > 0, x, 1.0)
+
+    def cycle(state):
+        x, _, count = state
+        r = (b - matvec(x)).reshape(-1)
+        beta = jnp.linalg.norm(r)
+        basis = jnp.zeros((m + 1, r.size)).at[0].set(r / safe(beta))
+        start = (basis, jnp.zeros((m + 1, m)), jnp.zeros(m + 1).at[0].set(beta), jnp.zeros((m, 2)), 0)
+
+        def arnoldi(inner):
+            basis, hessenberg, g, rotations, j = inner
+            w = matvec(preconditioner(basis[j].reshape(shape))).reshape(-1)
+            known = jnp.arange(m + 1) <= j
+            h = (basis @ w) * known
+            w = w - h @ basis
+            again = (basis @ w) * known
+            w, h = w - again @ basis, h + again
+            norm = jnp.linalg.norm(w)
+            basis = basis.at[j + 1].set(w / safe(norm))
+            h = h.at[j + 1].set(norm)
+
+            def rotate(i, h):  # the rotations of the earlier columns, i < j
+                c, s = rotations[i]
+                a, d = h[i], h[i + 1]
+                keep = i >= j
+                return h.at[i].set(jnp.where(keep, a, c * a + s * d)).at[i + 1].set(
+                    jnp.where(keep, d, c * d - s * a))
+
+            h = jax.lax.fori_loop(0, m, rotate, h)
+            diagonal = jnp.hypot(h[j], h[j + 1])
+            c, s = h[j] / safe(diagonal), h[j + 1] / safe(diagonal)
+            hessenberg = hessenberg.at[:, j].set(h.at[j].set(diagonal).at[j + 1].set(0.0))
+            g = g.at[j + 1].set(-s * g[j]).at[j].set(c * g[j])
+            return basis, hessenberg, g, rotations.at[j].set(jnp.stack([c, s])), j + 1
+
+        def more(inner):
+            return (inner[4] < m) & (jnp.abs(inner[2][inner[4]]) > bound)
+
+        basis, hessenberg, g, _, j = jax.lax.while_loop(more, arnoldi, start)
+        used = jnp.arange(m) < j  # the upper triangle of the steps taken, the identity beyond
+        upper = jnp.where(used[:, None] & used[None, :], hessenberg[:m], jnp.eye(m))
+        y = jax.scipy.linalg.solve_triangular(upper, jnp.where(used, g[:m], 0.0))
+        return x + preconditioner((y @ basis[:m]).reshape(shape)), jnp.abs(g[j]), count + 1
+
+    def unconverged(state):
+        return (state[1] > bound) & (state[2] < CYCLES)
+
+    x, _, _ = jax.lax.while_loop(unconverged, cycle, (jnp.zeros_like(b), jnp.asarray(jnp.inf), 0))
+    return x
 
 
 def solve(reduced, g: Grid, coupling: str, tol: float = 1e-10):
     """The periodic steady state's ``Problem`` and real coefficients x, the relative
-    residual reached (max-norm, relative to the forcing R(0)), and the Newton steps taken."""
+    residual reached (max-norm, relative to the forcing R(0)), and the Newton steps taken.
+
+    Differentiable by implicit differentiation (``_root``), not through the iterations."""
     problem = Problem(reduced, g, coupling)
-    structure = jax.ShapeDtypeStruct(problem.shape, jnp.float64)
-    transposed = jax.linear_transpose(problem.precondition, structure)
-
-    def linear(matvec, b):
-        # the transposed solve (reverse mode) is preconditioned by the transposed blocks
-        return jax.lax.custom_linear_solve(
-            matvec, b, solve=lambda mv, b: _gmres(mv, b, problem.precondition, 1e-2 * tol),
-            transpose_solve=lambda vm, b: _gmres(vm, b, lambda v: transposed(v)[0], 1e-2 * tol))
-
-    def newton(f, x0):
-        r0 = f(x0)
-        scale = jnp.maximum(jnp.max(jnp.abs(r0)), 1e-300)
-        # each step solves to a fraction of the final tolerance, not of its own residual
-        target = 1e-2 * tol * jnp.linalg.norm(r0)
-
-        def step(state):
-            x, r, _, k = state
-            x = x - _gmres(problem.mesh_jacobian, r, problem.precondition,
-                           jnp.minimum(0.1, target / jnp.linalg.norm(r)))
-            r = f(x)
-            return x, r, jnp.max(jnp.abs(r)) / scale, k + 1
-
-        def going(state):
-            return (state[2] > tol) & (state[3] < NEWTON_STEPS)
-
-        x, _, residual, steps = jax.lax.while_loop(going, step, (x0, r0, jnp.asarray(jnp.inf), 0))
-        # float: custom_root gives its auxiliary outputs float tangents
-        return x, (residual, steps.astype(float))
-
-    x, (residual, steps) = jax.lax.custom_root(problem.residual, jnp.zeros(problem.shape), newton,
-                                               linear, has_aux=True)
+    x, residual, steps = _root(problem, tol)
     return problem, x, residual, steps.astype(int)
 
 
-def trajectory(problem: Problem, x, count: int, per_mesh: int, start=0.0):
-    """η and η̇ at ``count`` samples t_k = start + k Tm/``per_mesh`` along the trajectory
-    φm = ωm t, α = |Ω| t (``start`` a whole number of driving-gear revolutions, ``count``
-    of whole mesh periods). Mesh harmonics beyond per_mesh/2 fold onto the samples, as
-    sampling aliases them."""
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _root(problem: Problem, tol: float):
+    """x with R(x) = 0 by Newton's method on the channels (``channel_residual``), its modal
+    residual relative to the forcing R(0) = −Dₒᵤₜᵀ F̂(0), and the steps taken (float)."""
+    rc, loads = problem.channel_residual(jnp.zeros(problem.channel_shape))
+    scale = jnp.maximum(jnp.max(jnp.abs(rc)), 1e-300)
+    forcing = jnp.max(jnp.abs(problem.real(_hermitian(loads @ problem.directions))))
+    # each step solves to a fraction of the final tolerance, not of its own residual
+    target = 1e-2 * tol * jnp.linalg.norm(rc)
+
+    def step(state):
+        z, r, _, _, k = state
+        z = z - _gmres(problem.channel_matrix, r, lambda v: v,
+                       jnp.minimum(0.1, target / jnp.linalg.norm(r)))
+        r, loads = problem.channel_residual(z)
+        return z, r, loads, jnp.max(jnp.abs(r)) / scale, k + 1
+
+    def going(state):
+        return (state[3] > tol) & (state[4] < NEWTON_STEPS)
+
+    _, _, loads, _, steps = jax.lax.while_loop(
+        going, step, (jnp.zeros_like(rc), rc, loads, jnp.asarray(jnp.inf), 0))
+    x = problem.recover(loads)
+    residual = jnp.max(jnp.abs(problem.residual(x))) / jnp.maximum(forcing, 1e-300)
+    return x, residual, steps.astype(float)
+
+
+@_root.defjvp
+def _root_tangent(tol, primals, tangents):
+    """The implicit function theorem at the root: ∂R/∂x ẋ = −∂R/∂p ṗ, one linear solve
+    (GMRES preconditioned by B(ω)⁻¹; reverse mode solves the transposed system with the
+    transposed blocks). A custom JVP, not ``lax.custom_root``, so that a solve that is not
+    differentiated does not trace the linear solves at all."""
+    (problem,), (tangent,) = primals, tangents
+    x, residual, steps = _root(problem, tol)
+    _, forcing = jax.jvp(lambda p: p.residual(x), (problem,), (tangent,))
+    structure = jax.ShapeDtypeStruct(problem.shape, jnp.float64)
+    transposed = jax.linear_transpose(problem.precondition, structure)
+    dx = jax.lax.custom_linear_solve(
+        lambda v: jax.jvp(problem.residual, (x,), (v,))[1], -forcing,
+        solve=lambda mv, b: _gmres(mv, b, problem.precondition, 1e-2 * tol),
+        transpose_solve=lambda vm, b: _gmres(vm, b, lambda v: transposed(v)[0], 1e-2 * tol))
+    return (x, residual, steps), (dx, jnp.zeros_like(residual), jnp.zeros_like(steps))
+
+
+def trajectory(problem: Problem, q, count: int, per_mesh: int, start=0.0):
+    """The real series of complex coefficients q (2J2+1, 2J1+1, H+1, c) at ``count``
+    samples t_k = start + k Tm/``per_mesh`` along the trajectory φm = ωm t, α = |Ω| t
+    (``start`` a whole number of driving-gear revolutions, ``count`` of whole mesh periods):
+    (count, c). Mesh harmonics beyond per_mesh/2 fold onto the samples, as sampling aliases
+    them."""
     g = problem.g
     wm, w1, w2 = _speeds(problem.reduced, g)
     j2, j1 = (_rows(j) for j in g.shaft_orders)
-    # each row's shaft frequency, in radians per sample
-    turn = (j2[:, None] * w2 + j1[None, :] * w1).reshape(-1) * (2 * jnp.pi / (wm * per_mesh))
+    shaft = (j2[:, None] * w2 + j1[None, :] * w1).reshape(-1)  # each row's shaft frequency
+    turn = shaft * (2 * jnp.pi / (wm * per_mesh))  # in radians per sample
     weight = np.where(np.arange(g.harmonics + 1) == 0, 1.0, 2.0)[:, None]
-    sample = np.arange(per_mesh)
+    q = (weight * q).reshape(-1, g.harmonics + 1, q.shape[-1])  # (rows, H + 1, c)
+    folded = jnp.zeros((q.shape[0], per_mesh, q.shape[-1]), complex)
+    folded = folded.at[:, np.arange(g.harmonics + 1) % per_mesh].add(q)
+    within = per_mesh * jnp.fft.ifft(folded, axis=1)  # the mesh series at each sample
+    within = within * jnp.exp(1j * turn[:, None, None] * np.arange(per_mesh)[None, :, None])
+    # (rows, periods); the shaft angles at ``start`` (the mesh phase there is 0)
     periods = np.arange(count // per_mesh)
-
-    def along(q):
-        q = (weight * q).reshape(-1, g.harmonics + 1, q.shape[-1])  # (rows, H + 1, n)
-        folded = jnp.zeros((q.shape[0], per_mesh, q.shape[-1]), complex)
-        folded = folded.at[:, np.arange(g.harmonics + 1) % per_mesh].add(q)
-        within = per_mesh * jnp.fft.ifft(folded, axis=1)  # the mesh series at each sample
-        within = within * jnp.exp(1j * turn[:, None, None] * sample[None, :, None])
-        # (rows, periods); the shaft angles at ``start`` (the mesh phase there is 0)
-        offset = (j2[:, None] * w2 + j1[None, :] * w1).reshape(-1) * start
-        across = jnp.exp(1j * (turn[:, None] * per_mesh * periods[None, :] + offset[:, None]))
-        return jnp.real(jnp.einsum("ra,rln->aln", across, within)).reshape(count, -1)
-
-    q = problem.coefficients(x)
-    return along(q), along(1j * problem.omega[..., None] * q)
+    across = turn[:, None] * per_mesh * periods[None, :] + shaft[:, None] * start
+    # Re Σr e^{i across} within as one real product (periods, 2 rows) @ (2 rows, samples · c)
+    left = jnp.concatenate([jnp.cos(across), -jnp.sin(across)]).T
+    right = jnp.concatenate([jnp.real(within), jnp.imag(within)]).reshape(2 * len(shaft), -1)
+    return (left @ right).reshape(count, -1)
 
 
 FLOQUET_STEPS = 128

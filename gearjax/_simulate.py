@@ -21,7 +21,7 @@ by e^-6 (0.25 %) before the analysed window starts.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import equinox as eqx
 import jax
@@ -67,7 +67,7 @@ class Settings:
     has decayed, with the settings above) or "harmonic" (solve for the periodic response
     directly by harmonic balance, ``gearjax._harmonic``; docs/theory.md §13.2). For
     "harmonic": ``harmonics`` the retained mesh harmonics H (None: the rule of
-    ``harmonic_count``) and ``harmonic_tol`` the Newton residual, relative to the forcing.
+    ``harmonic_count``, per speed) and ``harmonic_tol`` the Newton residual, relative to the forcing.
     """
 
     coupling: str = "full"
@@ -144,28 +144,39 @@ class Plan:
     grid: harmonic.Grid | None = None
 
 
-def _outputs(reduced, ts, eta, deta, mesh=None):
-    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times; ``mesh(ts,
-    theta)`` gives kg and the mesh excitation there (default: ``mesh_state`` at each)."""
+def output_rows(reduced):
+    """The combinations of η that the outputs read — δ of the first pair, θz of each disk,
+    and the (LOA, OLOA) displacements of the pair's two gear centres — as rows (…, n), and
+    their static values."""
     system = reduced.system
     pair = system.pairs[0]
     geometry, rotation, _ = pair_state(system, pair)
-    theta = eta @ reduced.gear_rows[:, 2].T + reduced.gear_static[:, 2]  # (time, disks)
+    frame = local_frame(geometry.plane_of_action_angle, rotation)[:2]
+    rows = [reduced.mesh_modal[:1], reduced.gear_rows[:, 2]]
+    static = [reduced.static_approach[:1], reduced.gear_static[:, 2]]
+    for g in (pair.driving, pair.driven):
+        disk = system.disks[g]
+        i = system.dof(disk.shaft, disk.node)
+        rows.append(frame @ reduced.modes[i:i + 3])
+        static.append(frame @ reduced.static[i:i + 3])
+    return jnp.concatenate(rows), jnp.concatenate(static)
+
+
+def _outputs(reduced, ts, channels, rate, mesh=None):
+    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from
+    ``channels``, η on ``output_rows`` (time, rows), and ``rate``, δ̇ (time,); ``mesh(ts,
+    theta)`` gives kg and the mesh excitation there (default: ``mesh_state`` at each)."""
+    system = reduced.system
+    geometry = pair_state(system, system.pairs[0])[0]
+    disks = len(system.disks)
+    values = channels + output_rows(reduced)[1]
+    delta, theta = values[:, 0], values[:, 1:1 + disks]
     if mesh is None:
         kg, excitation = jax.vmap(lambda t, th: mesh_state(reduced, t, th))(ts, theta)
     else:
         kg, excitation = mesh(ts, theta)
-    delta = eta @ reduced.mesh_modal[0] + reduced.static_approach[0]
-    ddelta = deta @ reduced.mesh_modal[0]
-    force = -(kg[:, 0] * delta - excitation[:, 0] + reduced.mesh_damping[0] * ddelta)
-    frame = local_frame(geometry.plane_of_action_angle, rotation)
-    centres = []
-    for g in (pair.driving, pair.driven):
-        disk = system.disks[g]
-        i = system.dof(disk.shaft, disk.node)
-        xyz = eta @ reduced.modes[i:i + 3].T + reduced.static[i:i + 3]  # (time, 3)
-        centres.append(xyz @ frame[:2].T)  # (time, [U, V])
-    centres = jnp.stack(centres, axis=1)  # (time, gear, [LOA, OLOA])
+    force = -(kg[:, 0] * delta - excitation[:, 0] + reduced.mesh_damping[0] * rate)
+    centres = values[:, 1 + disks:].reshape(-1, 2, 2)  # (time, gear, [LOA, OLOA])
     return {
         "dte": delta,
         "dte_transverse": delta / jnp.cos(geometry.base_helix_angle),
@@ -188,7 +199,8 @@ def solve(system, settings: Settings, run: Plan):
     start, ts = _time_grid(system, reduced, settings, run)
     ys, code, steps = integrate(reduced, ts, settings, run.max_steps)
     n = omega.shape[0]
-    out = _outputs(reduced, ts, ys[:, :n] / omega, ys[:, n:])
+    out = _outputs(reduced, ts, (ys[:, :n] / omega) @ output_rows(reduced)[0].T,
+                   ys[:, n:] @ reduced.mesh_modal[0])
     out["time"] = ts - start
     out["status"] = jnp.where((code == 0) & ~jnp.all(jnp.isfinite(ys)), NON_FINITE, code)
     out["steps"] = steps
@@ -206,8 +218,12 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     # the time engine's own sample times, so that both sample kg(t) at the same instants
     # (a spur pair's contact-length kg jumps on samples)
     start, ts = _time_grid(system, reduced, settings, run)
-    eta, deta = harmonic.trajectory(problem, x, run.samples, settings.samples_per_mesh, start)
-    out = _outputs(reduced, ts, eta, deta, lambda ts, theta: harmonic.sampled_mesh_state(
+    # only the combinations the outputs read: their cost grows with the hunting period
+    q = problem.coefficients(x)
+    series = harmonic.trajectory(problem, jnp.concatenate(
+        [q @ output_rows(reduced)[0].T, 1j * problem.omega[..., None] * (q @ reduced.mesh_modal[:1].T)],
+        axis=-1), run.samples, settings.samples_per_mesh, start)
+    out = _outputs(reduced, ts, series[:, :-1], series[:, -1], lambda ts, theta: harmonic.sampled_mesh_state(
         reduced, ts, theta, settings.samples_per_mesh))
     out["time"] = ts - start
     mu = harmonic.floquet_max(reduced, grid, problem)
@@ -272,7 +288,7 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
     check_dynamics_memory(system, runs=batch)
     ratio = float(_driving_speed(eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))))
     z1 = int(round(float(system.pairs[0].teeth[0])))
-    top_mesh_hz = z1 * ratio * speeds.max() / (2 * np.pi)
+    top_mesh_hz = _mesh_hz(system, speeds.max())
     cutoff = settings.cutoff_hz or max(2.0 * top_mesh_hz, 2000.0)
     for pair in system.pairs:
         check_line_count(pair_state(system, pair)[0], f"pair '{pair.name}'")
@@ -284,7 +300,8 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
     samples = revolutions * z1 * settings.samples_per_mesh
     decay, top = _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution)
     if settings.method == "harmonic":
-        count = settings.harmonics or harmonic.harmonic_count(top / (2 * np.pi), z1 / revolution)
+        count = settings.harmonics or harmonic.harmonic_count(top / (2 * np.pi),
+                                                              _mesh_hz(system, speeds.min()))
         return Plan(n_rigid, n_keep, 0, revolutions, samples, cross_coupled(system),
                     harmonic.grid(system, count))
     max_steps = settings.max_steps
@@ -303,6 +320,27 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
                 "depend on the hunting period), or set max_steps")
         max_steps = int(min(MAX_STEPS, 200 * cutoff * span + 20_000))
     return Plan(n_rigid, n_keep, max_steps, revolutions, samples, cross_coupled(system))
+
+
+def _mesh_hz(system, speeds):
+    """The first pair's mesh frequency [Hz] at input speeds [rad/s]."""
+    ratio = float(_driving_speed(eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))))
+    return float(system.pairs[0].teeth[0]) * ratio * np.asarray(speeds, float) / (2 * np.pi)
+
+
+def harmonic_groups(system, settings: Settings, speeds, run: Plan) -> list[tuple[np.ndarray, Plan]]:
+    """The indices of ``speeds`` [rad/s] that share a harmonic count (``harmonic_count``),
+    each with ``run`` on its own grid: a speed's count, and so its result, does not depend on
+    the other speeds of a batch, and the many harmonics that the lowest speeds need are not
+    spent on the rest. One group for the time engine or a fixed ``settings.harmonics``."""
+    speeds = np.atleast_1d(np.asarray(speeds, float))
+    if run.grid is None or settings.harmonics is not None:
+        return [(np.arange(len(speeds)), run)]
+    omega = np.asarray(modal_damping(system, run.n_rigid, run.n_keep, run.bearing_ritz)[0])
+    counts = np.array([harmonic.harmonic_count(omega.max() / (2 * np.pi), f)
+                       for f in _mesh_hz(system, speeds)])
+    return [(np.flatnonzero(counts == c), replace(run, grid=harmonic.grid(system, int(c))))
+            for c in np.unique(counts)]
 
 
 def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> tuple[float, float]:

@@ -12,7 +12,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._simulate import Settings, check_dynamics_memory, check_status, plan, write_csv
+from ._simulate import (
+    Settings,
+    check_dynamics_memory,
+    check_status,
+    harmonic_groups,
+    plan,
+    write_csv,
+)
 from ._steady import statistics as statistics
 from ._steady import steady_state
 from ._units import m_to_um, rpm_to_rad_per_s
@@ -117,7 +124,8 @@ class SweepResult:
         solved = ""
         if self.method == "harmonic":
             worst = np.max(np.asarray(self.stats["floquet_max"], float))
-            solved = (f", harmonic balance, {int(np.max(self.stats['harmonics']))} mesh harmonics, "
+            low, high = (int(f(self.stats["harmonics"])) for f in (np.min, np.max))
+            solved = (f", harmonic balance, {low if low == high else f'{low}–{high}'} mesh harmonics, "
                       f"Floquet |μ|max {worst:.4f}")
         lines = [f"model: {model}, {self.coupling} coupling, {self.meta['modes']} retained modes"
                  f"{solved}", head]
@@ -170,15 +178,19 @@ def progress_bar(done, total, enabled, what="speeds"):
 
 def _run(system, speeds, settings, chunk, progress):
     run = plan(system, settings, speeds, batch=chunk)
-    pieces = []
-    for start in range(0, len(speeds), chunk):
-        part = speeds[start:start + chunk]
-        pad = chunk - len(part)  # keep one compiled shape for every chunk
-        padded = np.concatenate([part, np.repeat(part[-1:], pad)])
-        stats = jax.device_get(_batched_jit(system, jnp.asarray(padded), settings, run))
-        pieces.append({k: np.asarray(v)[: len(part)] for k, v in stats.items()})
-        progress_bar(min(start + chunk, len(speeds)), len(speeds), progress)
-    stats = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+    stats, done = {}, 0
+    for picked, group in harmonic_groups(system, settings, speeds, run):
+        size = min(chunk, len(picked))  # each group compiles its own shape anyway
+        for start in range(0, len(picked), size):
+            part = speeds[picked[start:start + size]]
+            pad = size - len(part)  # keep one compiled shape for every chunk of the group
+            padded = np.concatenate([part, np.repeat(part[-1:], pad)])
+            out = jax.device_get(_batched_jit(system, jnp.asarray(padded), settings, group))
+            for k, v in out.items():
+                stats.setdefault(k, np.zeros((len(speeds), *np.shape(v)[1:]), np.asarray(v).dtype))
+                stats[k][picked[start:start + size]] = np.asarray(v)[:len(part)]
+            done += len(part)
+            progress_bar(done, len(speeds), progress)
     check_status(stats["status"], f"{settings.coupling} coupling")
     return stats, run
 
