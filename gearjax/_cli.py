@@ -228,9 +228,9 @@ def _dynamics_options(p, couplings) -> None:
     p.add_argument("--torque", type=_number, metavar="NM",
                    help="input torque T1 [N m] (default: the model's)")
     p.add_argument("--method", choices=sorted(METHODS), default=Settings().method,
-                   help="how the steady state is found: time (integrate until the transient has "
-                        "decayed) or harmonic (harmonic balance: the periodic response directly, "
-                        f"one gear pair); default {Settings().method}")
+                   help="how the steady state is found: harmonic (harmonic balance: the periodic "
+                        "response directly, one gear pair) or time (integrate until the transient "
+                        f"has decayed: the reference); default {Settings().method}")
     _harmonics_option(p)
     p.add_argument("--coupling", choices=couplings, default="full",
                    help="eccentricity forces: full (Eq. 28, default) or simplified (Eq. 30)"

@@ -63,11 +63,13 @@ class Settings:
     (``ForwardMode``, for ``jax.jvp``/``jacfwd`` only); ``gearjax._integrate`` describes
     them and ``gearjax.sensitivity`` explains the choice.
 
-    ``method``: how the steady state is found — "time" (integrate the transient until it
-    has decayed, with the settings above) or "harmonic" (solve for the periodic response
-    directly by harmonic balance, ``gearjax._harmonic``; docs/theory.md §13.2). For
-    "harmonic": ``harmonics`` the retained mesh harmonics H (None: the rule of
-    ``harmonic_count``, per speed) and ``harmonic_tol`` the Newton residual, relative to the forcing.
+    ``method``: how the steady state is found — "harmonic" (the default: solve for the
+    periodic response directly by harmonic balance, ``gearjax._harmonic``; docs/theory.md
+    §13.2) or "time" (integrate the transient until it has decayed, with the settings above:
+    the reference; ``rtol``, ``atol``, ``solver``, ``adjoint``, ``max_steps`` and the settling
+    rule are its own). For "harmonic": ``harmonics`` the retained mesh harmonics H (None: the
+    rule of ``harmonic_count``, per speed) and ``harmonic_tol`` the Newton residual, relative
+    to the forcing.
     """
 
     coupling: str = "full"
@@ -81,7 +83,7 @@ class Settings:
     solver: str = "tsit5"
     max_steps: int | None = None
     adjoint: str = "stored"
-    method: str = "time"
+    method: str = "harmonic"
     harmonics: int | None = None
     harmonic_tol: float = 1e-10
 
@@ -482,7 +484,7 @@ class Response:
     oloa: np.ndarray
     steps: int
     modes: int
-    method: str = "time"
+    method: str = "harmonic"
     harmonics: int | None = None
     residual: float | None = None
     floquet_max: float | None = None
