@@ -13,12 +13,18 @@ first run compiles, a second with nudged float values reuses the compiled code):
 4. A designs × speeds grid of ``--grid`` points (eccentricity × profile error × speed).
 
     python benchmarks/steady_state.py [--speeds 200] [--time-every 20] [--grid 10000]
+
+Compile times are cold: the persistent compilation cache is off unless ``GEARJAX_CACHE`` names a
+folder (run twice with it to time a second run, which loads its compiled programs from there).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+os.environ.setdefault("GEARJAX_CACHE", "off")  # before gearjax is imported: it reads it then
 
 import jax
 import jax.numpy as jnp
@@ -57,9 +63,11 @@ def fig8(speeds: int, every: int):
     for method, n, c, r, per, _ in rows:
         print(f"{method:>9} {n:>7} {c:>12.1f} {r:>9.2f} {per * 1e3:>15.1f}")
     (_, n, c, r, per_h, harmonic), (_, _, _, _, per_t, time_run) = rows
+    counts = np.asarray(harmonic.stats["harmonics"])
     print(f"harmonic total with compile: {c + r:.1f} s (target <= 10 s); per point "
           f"{per_t / per_h:.0f}x less than the time engine (target >= 20x); "
-          f"{harmonic.stats['harmonics'][0]} mesh harmonics")
+          f"{counts.min()}–{counts.max()} mesh harmonics ({len(np.unique(counts))} compiled "
+          "shapes per coupling)")
     picked = np.arange(0, speeds, every)
     for key in ("dte_rms_m", "oloa_rms_m"):
         a = np.asarray(harmonic.stats[key])[picked]
