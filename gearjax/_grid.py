@@ -52,7 +52,7 @@ from ._overrides import apply_overrides, parameter
 from ._simulate import Plan, Settings, check_dynamics_memory, failure_reason, harmonic_groups
 from ._steady import steady_state
 from ._study import check_speeds
-from ._sweep import plan_common, progress_bar
+from ._sweep import balanced, plan_common, progress_bar
 from ._units import m_to_um, rpm_to_rad_per_s
 from ._validation import IntegrationError, ModelError
 
@@ -566,7 +566,7 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     check_dynamics_memory(system, runs=chunk, designs=chunk)  # each run its own eigen solve
     # each group compiles its own shape: a small one is not padded up to the chunk
     parts = [(group, group.pairs[start:start + size]) for group in groups
-             for size in [min(chunk, len(group.pairs))]
+             for size in [balanced(len(group.pairs), chunk)]
              for start in range(0, len(group.pairs), size)]
     pieces, store = [None] * len(parts), None
     if output is not None:
@@ -580,8 +580,8 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     done = 0
     for i, (group, part) in enumerate(parts):
         if pieces[i] is None:
-            pieces[i] = _run_chunk(group, part, min(chunk, len(group.pairs)), grid, speeds, settings,
-                                   _couplings(coupling))
+            pieces[i] = _run_chunk(group, part, balanced(len(group.pairs), chunk), grid, speeds,
+                                   settings, _couplings(coupling))
             if store is not None:
                 store.save(i, pieces[i], part)
         done += len(part)

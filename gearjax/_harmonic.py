@@ -3,9 +3,11 @@
 The reduced equations of ``_dynamics`` are solved for their periodic response directly:
 η is a truncated Fourier series, the state's time-varying loads are evaluated on a grid of
 samples (alternating frequency–time), and Newton's method drives the residual of the
-retained harmonics to zero. Each Newton system is solved matrix-free by GMRES,
-preconditioned by the exact inverse of the time-invariant part at every retained
-frequency, B(ω) = Λ + PᵀSP − ω² + iωD.
+retained harmonics to zero. The loads read the state through a few channels (δ of each pair,
+θz of each disk) and act along a few directions, so the unknowns of Newton's method are the
+channels' coefficients z, η̂ = B(ω)⁻¹ Dₒᵤₜᵀ F̂(z) with B(ω) = Λ + PᵀSP − ω² + iωD exact at every
+retained frequency (``Problem.channel_residual``); each Newton system is solved matrix-free by
+GMRES.
 
 The torus (``Grid``): the response of a pair holds the mesh harmonics m·ωm and, around
 each, low shaft orders from the eccentricities, j1|Ω1| + j2|Ω2|. The unknowns are the
@@ -130,7 +132,8 @@ def grid(system, harmonics: int) -> Grid:
                        else (0, 0) for d in system.disks)
         r = 1
     # four samples per retained order: the eccentricity terms' products with θz stay
-    # inside; kg's series to twice the band and four samples per harmonic: kg·δ exact
+    # inside (23/67 teeth with 3 per shaft angle: the OLOA RMS 1.2e-4 off the time engine,
+    # with 4: 4e-7); kg's series to twice the band and four samples per harmonic: kg·δ exact
     shaft_samples = tuple(1 if j == 0 else _fft_size(4 * j) for j in shaft_orders)
     return Grid(harmonics, _fft_size(4 * harmonics + 2), shaft_samples, shaft_orders, r,
                 orders, 2 * harmonics + 1)
@@ -306,7 +309,7 @@ class Problem(eqx.Module):
         self.receptance = jnp.einsum("ck,...k,ko->...co", self.inputs @ left, self.poles,
                                      self.forced)
         # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
-        # the one eccentricity term of J̃ (``mesh_jacobian``): e/Rb of the mesh stiffness
+        # the one eccentricity term of J̃ (``channel_jacobian``): e/Rb of the mesh stiffness
         pairs = range(len(reduced.system.pairs))
 
         def errors(angles, theta):
@@ -425,13 +428,6 @@ class Problem(eqx.Module):
         return jnp.concatenate([hat, jnp.zeros((*hat.shape[:-1], 2 * disks * (self.mass_rows is None)),
                                                hat.dtype)], axis=-1)
 
-    def mesh_jacobian(self, x):
-        """J̃ x on the modal coefficients (``channel_jacobian``), for the gradients' solve."""
-        q = self.complex(x)
-        h = _hermitian(q)
-        hat = self.channel_jacobian(h @ self.inputs.T)
-        return self.real(_hermitian(self.time_invariant(h) + hat @ self.directions) + (q - h))
-
     def channel_residual(self, z):
         """Rc(z) = z − G(ω) F̂(z) on the channel coefficients z (real, (2, …, pairs + disks)),
         and F̂(z): the periodic steady state in the channels alone (docs/theory.md §13.2),
@@ -473,8 +469,9 @@ class Problem(eqx.Module):
 def _state_modes(stiffness, damping):
     """B(ω)⁻¹ = L diag(1/(iω − s)) R for every ω: the eigenvalues s and vectors V of the
     first-order A = [[0, I], [−K, −D]], L = V's displacement rows, R = V⁻¹'s force columns.
-    One 2n × 2n eigen solve instead of an n × n inverse per frequency; a preconditioner
-    only, so it is not differentiated."""
+    One 2n × 2n eigen solve instead of an n × n inverse per frequency. Newton's method and
+    the preconditioner use it, not the residual that the implicit gradient differentiates, so
+    it is not differentiated."""
     n = stiffness.shape[0]
     a = jnp.block([[jnp.zeros((n, n)), jnp.eye(n)], [-stiffness, -damping]])
     s, v = jnp.linalg.eig(jax.lax.stop_gradient(a))
@@ -603,22 +600,29 @@ def _root_tangent(tol, primals, tangents):
     return (x, residual, steps), (dx, jnp.zeros_like(residual), jnp.zeros_like(steps))
 
 
+def _folded(problem: Problem, q, per_mesh: int):
+    """Each shaft row's mesh series of coefficients q (2J2+1, 2J1+1, H+1, c) at ``per_mesh``
+    mesh phases: (rows, per_mesh, c), harmonics beyond per_mesh/2 folded onto them, as
+    sampling folds them."""
+    g = problem.g
+    weight = np.where(np.arange(g.harmonics + 1) == 0, 1.0, 2.0)[:, None]
+    q = (weight * q).reshape(-1, g.harmonics + 1, q.shape[-1])  # (rows, H + 1, c)
+    folded = jnp.zeros((q.shape[0], per_mesh, q.shape[-1]), complex)
+    folded = folded.at[:, np.arange(g.harmonics + 1) % per_mesh].add(q)
+    return per_mesh * jnp.fft.ifft(folded, axis=1)
+
+
 def trajectory(problem: Problem, q, count: int, per_mesh: int, start=0.0):
     """The real series of complex coefficients q (2J2+1, 2J1+1, H+1, c) at ``count``
     samples t_k = start + k Tm/``per_mesh`` along the trajectory φm = ωm t, α = |Ω| t
     (``start`` a whole number of driving-gear revolutions, ``count`` of whole mesh periods):
-    (count, c). Mesh harmonics beyond per_mesh/2 fold onto the samples, as sampling aliases
-    them."""
+    (count, c)."""
     g = problem.g
     wm, w1, w2 = _speeds(problem.reduced, g)
     j2, j1 = (_rows(j) for j in g.shaft_orders)
     shaft = (j2[:, None] * w2 + j1[None, :] * w1).reshape(-1)  # each row's shaft frequency
     turn = shaft * (2 * jnp.pi / (wm * per_mesh))  # in radians per sample
-    weight = np.where(np.arange(g.harmonics + 1) == 0, 1.0, 2.0)[:, None]
-    q = (weight * q).reshape(-1, g.harmonics + 1, q.shape[-1])  # (rows, H + 1, c)
-    folded = jnp.zeros((q.shape[0], per_mesh, q.shape[-1]), complex)
-    folded = folded.at[:, np.arange(g.harmonics + 1) % per_mesh].add(q)
-    within = per_mesh * jnp.fft.ifft(folded, axis=1)  # the mesh series at each sample
+    within = _folded(problem, q, per_mesh)
     within = within * jnp.exp(1j * turn[:, None, None] * np.arange(per_mesh)[None, :, None])
     # (rows, periods); the shaft angles at ``start`` (the mesh phase there is 0)
     periods = np.arange(count // per_mesh)
@@ -627,6 +631,19 @@ def trajectory(problem: Problem, q, count: int, per_mesh: int, start=0.0):
     left = jnp.concatenate([jnp.cos(across), -jnp.sin(across)]).T
     right = jnp.concatenate([jnp.real(within), jnp.imag(within)]).reshape(2 * len(shaft), -1)
     return (left @ right).reshape(count, -1)
+
+
+def sampled_rms(problem: Problem, q, per_mesh: int):
+    """The RMS about the mean of the real series of coefficients q (2J2+1, 2J1+1, H+1, c)
+    over ``trajectory``'s samples of whole hunting periods, without the samples: over them the
+    shaft rows r are orthogonal, so the mean of x² is ½ Σr (|Wr|² + Re Wr W₋r) over the mesh
+    phases, Wr the rows' folded mesh series (``_folded``), and the mean is row 0's. Exact while
+    the retained shaft orders' differences stay below the teeth of the driving gear."""
+    within = _folded(problem, q, per_mesh).reshape(*q.shape[:2], per_mesh, q.shape[-1])
+    opposite = _negated(_negated(within, 0), 1)
+    square = 0.5 * jnp.sum(jnp.abs(within) ** 2 + jnp.real(within * opposite), axis=(0, 1))
+    mean = jnp.real(within[0, 0])
+    return jnp.sqrt(jnp.maximum(jnp.mean(square, axis=0) - jnp.mean(mean, axis=0) ** 2, 0.0))
 
 
 FLOQUET_STEPS = 128

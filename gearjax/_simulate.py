@@ -220,13 +220,22 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     # the time engine's own sample times, so that both sample kg(t) at the same instants
     # (a spur pair's contact-length kg jumps on samples)
     start, ts = _time_grid(system, reduced, settings, run)
-    # only the combinations the outputs read: their cost grows with the hunting period
+    # only the combinations the outputs read, whose cost grows with the hunting period: δ, θz
+    # and δ̇ for the DTE and the mesh force; the gear centres apart, their histories for a
+    # single run and their RMS exactly from the coefficients (which a sweep keeps alone)
     q = problem.coefficients(x)
+    rows = output_rows(reduced)[0]
+    mesh = 1 + len(system.disks)
+    per_mesh = settings.samples_per_mesh
     series = harmonic.trajectory(problem, jnp.concatenate(
-        [q @ output_rows(reduced)[0].T, 1j * problem.omega[..., None] * (q @ reduced.mesh_modal[:1].T)],
-        axis=-1), run.samples, settings.samples_per_mesh, start)
-    out = _outputs(reduced, ts, series[:, :-1], series[:, -1], lambda ts, theta: harmonic.sampled_mesh_state(
-        reduced, ts, theta, settings.samples_per_mesh))
+        [q @ rows[:mesh].T, 1j * problem.omega[..., None] * (q @ reduced.mesh_modal[:1].T)],
+        axis=-1), run.samples, per_mesh, start)
+    centres = harmonic.trajectory(problem, q @ rows[mesh:].T, run.samples, per_mesh, start)
+    out = _outputs(reduced, ts, jnp.concatenate([series[:, :-1], centres], axis=1), series[:, -1],
+                   lambda ts, theta: harmonic.sampled_mesh_state(reduced, ts, theta, per_mesh))
+    if 2 * max(grid.shaft_orders) < run.samples // (per_mesh * run.revolutions):
+        rms = harmonic.sampled_rms(problem, q @ rows[mesh:].T, per_mesh).reshape(2, 2)
+        out["loa_rms_m"], out["oloa_rms_m"] = rms[:, 0], rms[:, 1]
     out["time"] = ts - start
     mu = harmonic.floquet_max(reduced, grid, problem)
     finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)

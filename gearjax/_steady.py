@@ -29,8 +29,9 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
     return {
         "dte_rms_m": _rms(out["dte"]),
         "dte_pp_m": jnp.max(out["dte"]) - jnp.min(out["dte"]),
-        "loa_rms_m": _rms(out["loa"]),
-        "oloa_rms_m": _rms(out["oloa"]),
+        # the harmonic engine's own, exact from its coefficients (``_simulate._solve_harmonic``)
+        "loa_rms_m": out["loa_rms_m"] if "loa_rms_m" in out else _rms(out["loa"]),
+        "oloa_rms_m": out["oloa_rms_m"] if "oloa_rms_m" in out else _rms(out["oloa"]),
         "mesh_force_rms_n": _rms(out["mesh_force"]),
         **contact_statistics(out["mesh_force"]),
         "status": out["status"],

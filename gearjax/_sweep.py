@@ -176,11 +176,18 @@ def progress_bar(done, total, enabled, what="speeds"):
         sys.stderr.flush()
 
 
+def balanced(count: int, chunk: int) -> int:
+    """The chunk size for ``count`` runs in chunks of at most ``chunk``, as even as possible,
+    so that the last chunk is not mostly padding (17 runs: 9 + 8, not 16 + 1)."""
+    chunks = -(-count // chunk)
+    return -(-count // chunks)
+
+
 def _run(system, speeds, settings, chunk, progress):
     run = plan(system, settings, speeds, batch=chunk)
     stats, done = {}, 0
     for picked, group in harmonic_groups(system, settings, speeds, run):
-        size = min(chunk, len(picked))  # each group compiles its own shape anyway
+        size = balanced(len(picked), chunk)  # each group compiles its own shape anyway
         for start in range(0, len(picked), size):
             part = speeds[picked[start:start + size]]
             pad = size - len(part)  # keep one compiled shape for every chunk of the group

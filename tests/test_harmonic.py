@@ -180,3 +180,17 @@ def test_a_hunting_period_beyond_the_time_engine_is_refused_with_the_way_out():
     system = _system("yu2017", pair__teeth_driving=97, pair__teeth_driven=101)
     with pytest.raises(gj.ModelError, match=r"hunting period is 101 revolutions.*method='harmonic'"):
         gj.simulate(system, rpm=30, method="time")
+
+
+def test_centre_rms_from_the_coefficients_equals_the_samples():
+    """A sweep's LOA/OLOA RMS come from the coefficients (``_harmonic.sampled_rms``), not from
+    the 80 000 samples of a 49/51 hunting period: the same number, to round-off."""
+    from gearjax._simulate import solve
+    from gearjax._steady import _rms
+
+    system = _system("yu2017", pair__teeth_driving=49, pair__teeth_driven=51)
+    settings = Settings()
+    run = plan(system, settings)
+    out = jax.jit(lambda: solve(system, settings, run))()
+    for key in ("loa", "oloa"):
+        np.testing.assert_allclose(out[f"{key}_rms_m"], _rms(out[key]), rtol=1e-12)
