@@ -310,10 +310,9 @@ class Problem(eqx.Module):
                                      self.forced)
         # ∂(kg ē_e)/∂θz of each pair and disk at the static twist (Eq. 17–18: θz inside Φ),
         # the one eccentricity term of J̃ (``channel_jacobian``): e/Rb of the mesh stiffness
-        pairs = range(len(reduced.system.pairs))
-
         def errors(angles, theta):
-            return jnp.stack([eccentricity_mesh_error(reduced, p, angles, theta) for p in pairs])
+            return jnp.stack([eccentricity_mesh_error(reduced, p, angles, theta)
+                              for p in range(pairs)])
 
         slope = jax.vmap(jax.jacobian(errors, argnums=1), (0, None))(
             self.angles.reshape(-1, self.angles.shape[-1]), reduced.gear_static[:, 2])
@@ -398,13 +397,17 @@ class Problem(eqx.Module):
         """F̂: the coefficients of the time-varying loads in modal coordinates at η = Σ Q e^{iωt}."""
         return self.channel_loads(q @ self.inputs.T) @ self.directions
 
+    def _on_real(self, x, f):
+        """``f`` on the part of the real-carried coefficients x that a real signal has, and the
+        identity on the rest (the imaginary part of its m = 0 coefficients, which no load
+        sees), so that the Newton matrices are regular."""
+        c = self.complex(x)
+        h = _hermitian(c)
+        return self.real(_hermitian(f(h)) + (c - h))
+
     def residual(self, x):
-        """R(Q), with the imaginary part of a real signal's m = 0 coefficients (which no
-        load sees) set by the identity, so that the Newton matrix is regular."""
-        q = self.complex(x)
-        h = _hermitian(q)
-        r = self.time_invariant(h) - self.loads(h)
-        return self.real(_hermitian(r) + (q - h))
+        """R(Q) (``_on_real``)."""
+        return self._on_real(x, lambda h: self.time_invariant(h) - self.loads(h))
 
     def channel_jacobian(self, z):
         """J̃'s time-varying part on the load channels: the load coefficients (…, pairs +
@@ -432,18 +435,14 @@ class Problem(eqx.Module):
         """Rc(z) = z − G(ω) F̂(z) on the channel coefficients z (real, (2, …, pairs + disks)),
         and F̂(z): the periodic steady state in the channels alone (docs/theory.md §13.2),
         η = B(ω)⁻¹ Dₒᵤₜᵀ F̂ (``recover``) wherever Rc = 0. The identity on the non-real part."""
-        c = self.complex(z)
-        h = _hermitian(c)
-        loads = self.channel_loads(h)
-        r = h - jnp.einsum("...co,...o->...c", self.receptance, loads)
-        return self.real(_hermitian(r) + (c - h)), loads
+        loads = self.channel_loads(self.coefficients(z))
+        return self._on_real(z, lambda h: h - jnp.einsum("...co,...o->...c", self.receptance,
+                                                         loads)), loads
 
     def channel_matrix(self, z):
         """Rc's Newton matrix I + G(ω) J̃c (``channel_jacobian``) on real channel coefficients."""
-        c = self.complex(z)
-        h = _hermitian(c)
-        r = h + jnp.einsum("...co,...o->...c", self.receptance, self.channel_jacobian(h))
-        return self.real(_hermitian(r) + (c - h))
+        return self._on_real(z, lambda h: h + jnp.einsum("...co,...o->...c", self.receptance,
+                                                         self.channel_jacobian(h)))
 
     def recover(self, loads):
         """The real modal coefficients η̂ = B(ω)⁻¹ Dₒᵤₜᵀ F̂ of the load coefficients F̂."""
@@ -458,9 +457,8 @@ class Problem(eqx.Module):
         """B(ω)⁻¹ on the real coefficients (``_state_modes``); the identity on the non-real part."""
         q = self.complex(x)
         h = _hermitian(q)
-        left, s, right = self.modes
-        inverse = ((h @ right.T) / (1j * self.omega[..., None] - s)) @ left.T
-        return self.real(inverse + (q - h))
+        left, _, right = self.modes
+        return self.real(((h @ right.T) * self.poles) @ left.T + (q - h))
 
     def coefficients(self, x):
         return _hermitian(self.complex(x))

@@ -164,14 +164,14 @@ def output_rows(reduced):
     return jnp.concatenate(rows), jnp.concatenate(static)
 
 
-def _outputs(reduced, ts, channels, rate, mesh=None):
-    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from
-    ``channels``, η on ``output_rows`` (time, rows), and ``rate``, δ̇ (time,); ``mesh(ts,
-    theta)`` gives kg and the mesh excitation there (default: ``mesh_state`` at each)."""
+def _outputs(reduced, ts, values, rate, mesh=None):
+    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from ``values``,
+    the combinations of ``output_rows`` with their static values (time, rows), and ``rate``,
+    δ̇ (time,); ``mesh(ts, theta)`` gives kg and the mesh excitation there (default:
+    ``mesh_state`` at each)."""
     system = reduced.system
     geometry = pair_state(system, system.pairs[0])[0]
     disks = len(system.disks)
-    values = channels + output_rows(reduced)[1]
     delta, theta = values[:, 0], values[:, 1:1 + disks]
     if mesh is None:
         kg, excitation = jax.vmap(lambda t, th: mesh_state(reduced, t, th))(ts, theta)
@@ -201,8 +201,8 @@ def solve(system, settings: Settings, run: Plan):
     start, ts = _time_grid(system, reduced, settings, run)
     ys, code, steps = integrate(reduced, ts, settings, run.max_steps)
     n = omega.shape[0]
-    out = _outputs(reduced, ts, (ys[:, :n] / omega) @ output_rows(reduced)[0].T,
-                   ys[:, n:] @ reduced.mesh_modal[0])
+    rows, static = output_rows(reduced)
+    out = _outputs(reduced, ts, (ys[:, :n] / omega) @ rows.T + static, ys[:, n:] @ reduced.mesh_modal[0])
     out["time"] = ts - start
     out["status"] = jnp.where((code == 0) & ~jnp.all(jnp.isfinite(ys)), NON_FINITE, code)
     out["steps"] = steps
@@ -224,17 +224,19 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     # and δ̇ for the DTE and the mesh force; the gear centres apart, their histories for a
     # single run and their RMS exactly from the coefficients (which a sweep keeps alone)
     q = problem.coefficients(x)
-    rows = output_rows(reduced)[0]
+    rows, static = output_rows(reduced)
     mesh = 1 + len(system.disks)
     per_mesh = settings.samples_per_mesh
     series = harmonic.trajectory(problem, jnp.concatenate(
         [q @ rows[:mesh].T, 1j * problem.omega[..., None] * (q @ reduced.mesh_modal[:1].T)],
         axis=-1), run.samples, per_mesh, start)
-    centres = harmonic.trajectory(problem, q @ rows[mesh:].T, run.samples, per_mesh, start)
-    out = _outputs(reduced, ts, jnp.concatenate([series[:, :-1], centres], axis=1), series[:, -1],
+    centres = q @ rows[mesh:].T
+    values = jnp.concatenate([series[:, :-1], harmonic.trajectory(
+        problem, centres, run.samples, per_mesh, start)], axis=1) + static
+    out = _outputs(reduced, ts, values, series[:, -1],
                    lambda ts, theta: harmonic.sampled_mesh_state(reduced, ts, theta, per_mesh))
     if 2 * max(grid.shaft_orders) < run.samples // (per_mesh * run.revolutions):
-        rms = harmonic.sampled_rms(problem, q @ rows[mesh:].T, per_mesh).reshape(2, 2)
+        rms = harmonic.sampled_rms(problem, centres, per_mesh).reshape(2, 2)
         out["loa_rms_m"], out["oloa_rms_m"] = rms[:, 0], rms[:, 1]
     out["time"] = ts - start
     mu = harmonic.floquet_max(reduced, grid, problem)
@@ -299,8 +301,8 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
     check_dynamics_memory(system, runs=batch)
     ratio = float(_driving_speed(eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))))
     z1 = int(round(float(system.pairs[0].teeth[0])))
-    top_mesh_hz = _mesh_hz(system, speeds.max())
-    cutoff = settings.cutoff_hz or max(2.0 * top_mesh_hz, 2000.0)
+    mesh_hz = _mesh_hz(system, speeds)
+    cutoff = settings.cutoff_hz or max(2.0 * mesh_hz.max(), 2000.0)
     for pair in system.pairs:
         check_line_count(pair_state(system, pair)[0], f"pair '{pair.name}'")
     survey = undamped_spectrum(system)
@@ -311,8 +313,7 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1) -> Plan:
     samples = revolutions * z1 * settings.samples_per_mesh
     decay, top = _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution)
     if settings.method == "harmonic":
-        count = settings.harmonics or harmonic.harmonic_count(top / (2 * np.pi),
-                                                              _mesh_hz(system, speeds.min()))
+        count = settings.harmonics or harmonic.harmonic_count(top / (2 * np.pi), mesh_hz.min())
         return Plan(n_rigid, n_keep, 0, revolutions, samples, cross_coupled(system),
                     harmonic.grid(system, count))
     max_steps = settings.max_steps
