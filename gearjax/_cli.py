@@ -1,5 +1,5 @@
-"""The ``gearjax`` command line: modal, campbell, simulate, sweep, stability, sensitivity,
-optimise, fit, geometry, parameters, case.
+"""The ``gearjax`` command line: modal, campbell, simulate, sweep, stability, response-curve,
+sensitivity, optimise, fit, geometry, parameters, case.
 
 Every argument is checked before a model is loaded or anything is compiled, output
 destinations (``--output``, ``--plot``) included: each is tried with a probe file in its
@@ -36,6 +36,12 @@ from ._validation import IntegrationError, ModelError
 
 MAX_SPEEDS = 10_000
 DEFAULT_MODES = 20
+MIN_STEP = 1e-6
+"""The smallest first arclength step of ``response-curve --step``: the continuation's own
+smallest step (``_continuation.trace``'s ``min_step``), below which it gives up."""
+TABLE_ROWS = 40
+"""The most points ``response-curve`` lists in its text table (every k-th: the JSON and the
+CSV hold them all)."""
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
@@ -121,6 +127,47 @@ def _speed_range(text: str) -> tuple[float, float, int]:
     if count > 1 and stop == start:
         raise argparse.ArgumentTypeError(f"{text}: COUNT = {count} speeds need STOP > START; {valid}")
     return start, stop, count
+
+
+def _speed_span(text: str) -> tuple[float, float]:
+    """``START:STOP`` [rpm] of ``response-curve --rpm``: two speeds > 0 (the harmonic balance
+    needs a mesh frequency), START != STOP, either order (the curve is traced from START)."""
+    valid = "valid: START:STOP with START > 0 and STOP > 0 [rpm] and START != STOP"
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP; {valid}")
+    try:
+        start, stop = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not two numbers; {valid}") from None
+    if not (math.isfinite(start) and math.isfinite(stop)) or start <= 0 or stop <= 0:
+        raise argparse.ArgumentTypeError(f"{text} is out of range (START = {parts[0]}, STOP = "
+                                         f"{parts[1]}); {valid}")
+    if start == stop:
+        raise argparse.ArgumentTypeError(f"{text}: START = STOP = {start:g} rpm is no range of "
+                                         f"speeds; {valid}")
+    return start, stop
+
+
+def _arclength_step(text: str) -> float:
+    """``response-curve --step``: the first arclength step, in the curve's scaled variables
+    (the speed range being 1), from the continuation's smallest step to the whole range."""
+    valid = f"; valid range: {MIN_STEP:g} to 1 (the speed range being 1)"
+    value = _number(text, valid)
+    if not MIN_STEP <= value <= 1:
+        raise argparse.ArgumentTypeError(f"{text} is out of range{valid}")
+    return value
+
+
+def _max_points(text: str) -> int:
+    """``response-curve --max-points``: an integer >= 2 (a curve has two ends at least)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid range: integer >= 2") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"{value} is out of range; valid range: integer >= 2")
+    return value
 
 
 def _assignment(text: str) -> tuple[str, float]:
@@ -309,6 +356,11 @@ def _parser() -> _Parser:
     p.add_argument("--rpm", type=_positive_range, required=True, metavar="START:STOP:COUNT",
                    help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced")
     _dynamics_options(p, ("full", "simplified", "both"))
+    p.add_argument("--direction", choices=("up", "down"),
+                   help="with --method time: run the speeds one after another in increasing (up) "
+                        "or decreasing (down) order, each from the state the last ended in, so "
+                        "that a mesh with backlash stays on one branch and jumps at its folds "
+                        "(default: every speed from rest)")
     p.add_argument("--param", dest="params", type=_grid_param, action="append", default=[],
                    metavar="NAME=START:STOP:COUNT",
                    help="sweep a parameter too, COUNT values evenly spaced in the unit of its name "
@@ -334,6 +386,26 @@ def _parser() -> _Parser:
     p.add_argument("--chunk", type=_modes, default=16, help="points per compiled batch (default 16)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
                    help="plot |mu| over speed (with --param: a map with the |mu| = 1 contour)")
+
+    p = model_command("response-curve", "the harmonic-balance steady state of one gear pair over "
+                      "speed, followed round the folds of a mesh with backlash (pseudo-arclength "
+                      "continuation): stable and unstable branches and the jump speeds")
+    p.add_argument("--rpm", type=_speed_span, required=True, metavar="START:STOP",
+                   help="input-shaft speeds [rpm] > 0: the curve is traced from START to STOP")
+    p.add_argument("--harmonics", type=_harmonics, metavar="N",
+                   help="the mesh harmonics retained (default: enough to cover the retained "
+                        "modes at the lower speed)")
+    p.add_argument("--coupling", choices=("full", "simplified"), default="full",
+                   help="eccentricity forces: full (Eq. 28, default) or simplified (Eq. 30)")
+    p.add_argument("--step", type=_arclength_step, default=0.02, metavar="S",
+                   help="the first arclength step, the speed range being 1 (default 0.02; "
+                        "smaller when the continuation fails to turn a fold)")
+    p.add_argument("--max-points", type=_max_points, default=2000, metavar="N",
+                   help="the most points traced (default 2000)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write one CSV row per point (units in the header)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="plot the DTE RMS over speed, unstable points dashed, the folds marked")
 
     p = model_command("sensitivity", "gradient of a steady-state response with respect to parameters "
                       "(reverse-mode autodiff through the time integration)")
@@ -682,6 +754,9 @@ def _sweep_grid(args, rpm) -> None:
                          "labelled arrays, written chunk by chunk so that a rerun resumes")
     if args.plot is not None:
         raise ModelError("--plot is not available with --param; plot the .npz (gearjax.load_grid)")
+    if args.direction is not None:
+        raise ModelError(f"--direction {args.direction} is not available with --param: a grid "
+                         "runs every point from rest; sweep one design at a time instead")
     system = _dynamic_system(args)
     params = {name: np.linspace(*spec) for name, spec in args.params}
     if len(params) < len(args.params):
@@ -705,7 +780,9 @@ def _sweep(args) -> None:
     if args.params:
         return _sweep_grid(args, rpm)
     system = _dynamic_system(args)
-    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, **_settings(args))
+    # the library refuses a direction with the harmonic engine, saying why (exit 2)
+    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, direction=args.direction,
+                   **_settings(args))
     _warn_contact(result)
     if args.output is not None:
         _write_csv(args, result.csv_columns())
@@ -806,8 +883,69 @@ def _stability(args) -> None:
     print(result.table(args.model))
 
 
+def _thinned(count: int, rows: int = TABLE_ROWS) -> list[int]:
+    """The indices of at most ``rows`` of ``count`` points: every k-th, and the last."""
+    every = max(1, math.ceil((count - 1) / max(rows - 1, 1)))
+    return sorted({*range(0, count, every), count - 1}) if count else []
+
+
+def _response_curve_table(curve, model: str, coupling: str) -> str:
+    """The text ``gearjax response-curve`` prints: a row per listed point (at most
+    ``TABLE_ROWS``, every k-th) with the speed, the DTE RMS [µm], the separation [%], |μ|max and
+    its verdict, then the fold (jump) speeds."""
+    import numpy as np
+
+    from ._units import m_to_um
+
+    rpm = np.asarray(curve.rpm, float)
+    shown = _thinned(len(rpm))
+    unstable = int(np.sum(~np.asarray(curve.stable, bool)))
+    lines = [f"model: {model}, response curve by harmonic balance, {curve.harmonics} mesh harmonics, "
+             f"{coupling} coupling: {len(rpm)} points, {unstable} unstable (|μ|max > 1)",
+             f"{'speed [rpm]':>11} {'DTE RMS [µm]':>13} {'separation [%]':>15} {'|μ|max':>10}  verdict"]
+    for i in shown:
+        dte, separation, mu = (float(v[i]) for v in (curve.dte_rms_m, curve.separation_fraction,
+                                                     curve.floquet_max))
+        lines.append(f"{rpm[i]:>11.2f} {m_to_um(dte):>13.4f} {100 * separation:>15.1f} {mu:>10.6f}  "
+                     f"{'stable' if curve.stable[i] else 'UNSTABLE'}")
+    if len(shown) < len(rpm):
+        lines.append(f"(one point in {shown[1] - shown[0]} of {len(rpm)}, and the last; --json "
+                     "or --output lists them all)")
+    folds = ", ".join(f"{f:.2f}" for f in np.asarray(curve.folds_rpm, float))
+    lines.append(f"folds (jumps) [rpm]: {folds}" if folds else "folds (jumps): none in this range")
+    return "\n".join(lines)
+
+
+def _response_curve_columns(curve) -> dict:
+    """The CSV columns of ``response-curve --output``: one row per point, the unit in each
+    name (the fractions and |μ|max are plain numbers, ``stable`` 1 or 0)."""
+    import numpy as np
+
+    keys = ("rpm", "dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n",
+            "separation_fraction", "back_contact_fraction", "floquet_max")
+    return {**{key: getattr(curve, key) for key in keys}, "stable": np.asarray(curve.stable, float)}
+
+
+def _response_curve(args) -> None:
+    from ._response_curve import response_curve
+
+    start, stop = args.rpm
+    curve = response_curve(_load(args), start, stop, coupling=args.coupling, step=args.step,
+                           max_points=args.max_points, harmonics=args.harmonics)
+    if args.output is not None:
+        _write_csv(args, _response_curve_columns(curve))
+    if args.plot is not None:
+        _write_figure(args, curve.figure(title=args.model))
+    if args.json:
+        written = {"plot": str(args.plot)} if args.plot in args.written else {}
+        _emit({"model": args.model, "coupling": args.coupling, **curve.to_json(), **written})
+        return
+    print(_response_curve_table(curve, args.model, args.coupling))
+
+
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
              "simulate": _simulate, "sweep": _sweep, "stability": _stability,
+             "response-curve": _response_curve,
              "sensitivity": _sensitivity, "optimise": _optimise,
              "fit": _fit, "parameters": _parameters, "case": _case}
 

@@ -161,3 +161,51 @@ def sweep_figure(result, title: str | None = None) -> Figure:
                     title="effect of the coupling terms (Eq. 31)")
         axes[2].legend(fontsize="small")
     return finish(fig, axes, title)
+
+
+STABLE_STYLE = {"color": "tab:blue", "ls": "-", "lw": 1.6}
+UNSTABLE_STYLE = {"color": "tab:red", "ls": "--", "lw": 1.4}
+FOLD_STYLE = {"color": "0.35", "ls": ":", "lw": 1.0}
+"""The response curve's stable and unstable branches and its fold (jump) lines."""
+
+
+def _branch_lines(ax, curve, values, labels: bool = True) -> None:
+    """``values`` (one per point) over speed along the curve's branches
+    (``ResponseCurve.branches``: neighbouring pieces share their end point, so the line is
+    unbroken), stable solid and unstable dashed, each kind labelled once (if ``labels``)."""
+    rpm = np.asarray(curve.rpm, float)
+    stable = np.asarray(curve.stable, bool)
+    cuts = np.flatnonzero(stable[1:] != stable[:-1]) + 1
+    labelled = set()
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(rpm)]):
+        end = min(hi + 1, len(rpm))
+        kind = bool(stable[lo])
+        label = None if kind in labelled or not labels else ("stable" if kind else "unstable (|μ|max > 1)")
+        labelled.add(kind)
+        ax.plot(rpm[lo:end], values[lo:end], label=label, **(STABLE_STYLE if kind else UNSTABLE_STYLE))
+
+
+def response_curve_figure(curve, title: str | None = None) -> Figure:
+    """A response curve (``ResponseCurve``, docs/theory.md §15.5): the DTE RMS [µm] over the
+    input speed, stable points solid and unstable ones dashed in another colour, a dotted
+    vertical line at each fold (where a sweep jumps), and below it, on the same speeds, the
+    fraction of the period the teeth are apart [%] (and on the back flanks, where they reach
+    them). The curve may turn back in speed: each point is drawn in its order along it."""
+    fig = new_figure(7.5, 6.0)
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
+    _branch_lines(top, curve, 1e6 * np.asarray(curve.dte_rms_m, float))
+    _branch_lines(bottom, curve, 100 * np.asarray(curve.separation_fraction, float), labels=False)
+    back = 100 * np.asarray(curve.back_contact_fraction, float)
+    if np.any(back > 0):
+        bottom.plot(np.asarray(curve.rpm, float), back, color="tab:green", lw=1.0,
+                    label="back-flank contact")
+        bottom.legend(loc="best", fontsize="small", framealpha=0.9)
+    for k, fold in enumerate(np.asarray(curve.folds_rpm, float)):
+        top.axvline(fold, label="fold (jump)" if k == 0 else None, **FOLD_STYLE)
+        bottom.axvline(fold, **FOLD_STYLE)
+    top.set(ylabel="DTE RMS [µm]",
+            title=f"response curve, harmonic balance ({curve.harmonics} mesh harmonics)")
+    top.legend(loc="best", fontsize="small", framealpha=0.9)
+    bottom.set(xlabel="input-shaft speed [rpm]", ylabel="separation [%]")
+    bottom.set_ylim(bottom=0.0)
+    return finish(fig, (top, bottom), title)
