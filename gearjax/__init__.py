@@ -50,6 +50,8 @@ from ._optimise import optimise as optimise
 from ._profiles import HarmonicProfile as HarmonicProfile  # noqa: E402
 from ._profiles import ProfileTable as ProfileTable
 from ._profiles import TipRelief as TipRelief
+from ._response_curve import ResponseCurve as ResponseCurve  # noqa: E402
+from ._response_curve import response_curve as response_curve
 from ._sensitivity import Sensitivity as Sensitivity  # noqa: E402
 from ._sensitivity import sensitivity as sensitivity
 from ._shaft import timoshenko_element as timoshenko_element  # noqa: E402

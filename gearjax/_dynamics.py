@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import _backlash as backlash
 from ._assembly import (
     assemble,
     bearing_skew,
@@ -342,7 +343,10 @@ def _residual_modes(system, mats, rest, rest_omega, bearings: bool = False):
     force acts there (a 60-DOF pair at its default cut-off: gear-centre OLOA RMS 11 % off
     the direct frequency-response solve without them, 0.1 % with them).
     """
-    coeff = (rest.T @ load_directions(system, mats, bearings)) / rest_omega[:, None] ** 2
+    directions = load_directions(system, mats, bearings)
+    if rest.shape[1] <= directions.shape[1]:  # a small model: the dropped modes themselves
+        return rest, rest_omega
+    coeff = (rest.T @ directions) / rest_omega[:, None] ** 2
     gram = coeff.T @ coeff
     # Orthonormalise the coefficients (P may be rank-deficient), then diagonalise K.
     w, v = jnp.linalg.eigh(gram)
@@ -513,6 +517,11 @@ def acceleration(reduced: Reduced, t, eta, deta, coupling: str):
         kg, excitation = mesh_state(reduced, t, theta)
         delta = reduced.mesh_modal @ eta + reduced.static_approach
         rhs = rhs + reduced.mesh_modal.T @ (excitation - (kg - reduced.mean_kg) * delta)
+        if has_backlash(system):  # what separation and back-side contact change (§15)
+            rate = reduced.mesh_modal @ deta
+            rhs = rhs + reduced.mesh_modal.T @ jnp.stack([
+                backlash.correction(pair, kg[p], excitation[p], delta[p], rate[p],
+                                    reduced.mesh_damping[p]) for p, pair in enumerate(system.pairs)])
     if not system.disks:
         return rhs
     mass = jnp.stack([d.mass for d in system.disks])
@@ -527,6 +536,11 @@ def acceleration(reduced: Reduced, t, eta, deta, coupling: str):
     c = rows[:, 2]  # (disks, n)
     small = jnp.eye(len(system.disks)) + c @ w
     return rhs - w @ _solve_small(small, c @ rhs)
+
+
+def has_backlash(system) -> bool:
+    """Whether a pair of ``system`` has the nonlinear contact law (docs/theory.md §15)."""
+    return any(p.contact == "backlash" for p in system.pairs)
 
 
 def _solve_small(a, b):

@@ -48,7 +48,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._dynamics import contact_state, eccentricity_mesh_error
+from . import _backlash as backlash
+from ._dynamics import contact_state, eccentricity_mesh_error, has_backlash
 from ._excitation import eccentricity_force, eccentricity_mass_row, mesh_position
 from ._train import hunting_revolutions, mesh_rates
 
@@ -70,6 +71,12 @@ FINE = 4096
 NEWTON_STEPS = 8
 """Newton iterations at most (the equations are linear but for the eccentricity terms:
 two suffice unless an eccentricity is large)."""
+
+NONLINEAR_STEPS = 60
+"""Newton iterations at most with the nonlinear contact (``_damped_step``)."""
+
+HALVINGS = 8
+"""Step halvings at most in one damped Newton step."""
 
 HARMONICS_MIN = 16
 """The fewest mesh harmonics ``harmonic_count`` retains."""
@@ -505,20 +512,28 @@ class Problem(eqx.Module):
         pairs, disks = len(system.pairs), len(system.disks)
         w = self.omega[..., None]
         theta = z[..., pairs:]  # with θ̇z and θ̈z, the scalar series the loads depend on
-        scalars = jnp.concatenate([z, 1j * w * theta, -(w**2) * theta], axis=-1)
+        nonlinear = has_backlash(system)
+        scalars = jnp.concatenate([z, 1j * w * theta, -(w**2) * theta]
+                                  + [1j * w * z[..., :pairs]] * nonlinear, axis=-1)
         s = jnp.moveaxis(self._synthesise(jnp.moveaxis(scalars, -1, 0)), 0, -1)
         s = s.reshape(-1, s.shape[-1])  # (samples, scalars)
         delta = s[:, :pairs] + r.static_approach
         theta = s[:, pairs:pairs + disks] + r.gear_static[:, 2]
         rate = s[:, pairs + disks:pairs + 2 * disks]
-        accel = s[:, pairs + 2 * disks:]
+        accel = s[:, pairs + 2 * disks:pairs + 3 * disks]
+        delta_rate = s[:, pairs + 3 * disks:] if nonlinear else jnp.zeros_like(delta)
         mass = jnp.stack([d.mass for d in system.disks])
         ecc = jnp.stack([d.eccentricity for d in system.disks])
         ecc_phase = jnp.stack([d.eccentricity_phase for d in system.disks])
 
-        def point(angles, delta, theta, rate, accel, kg, kge):
+        def point(angles, delta, theta, rate, accel, delta_rate, kg, kge):
             error = jnp.stack([eccentricity_mesh_error(r, p, angles, theta) for p in range(pairs)])
             mesh = kge + kg * error - (kg - r.mean_kg) * delta
+            if nonlinear:  # separation and back-side contact (docs/theory.md §15)
+                excitation = kge + kg * error
+                mesh = mesh + jnp.stack([backlash.correction(
+                    pair, kg[p], excitation[p], delta[p], delta_rate[p], r.mesh_damping[p])
+                    for p, pair in enumerate(system.pairs)])
             phase = angles + theta + ecc_phase
             fx, fy = eccentricity_force(mass, ecc, phase, r.spins, rate, 0.0, self.coupling)
             if self.coupling == "full":  # the θ̈z terms of Eq. 28, as loads
@@ -526,8 +541,8 @@ class Problem(eqx.Module):
                 fx, fy = fx - mx * accel, fy - my * accel
             return jnp.concatenate([mesh, fx, fy])
 
-        grid_loads = jax.vmap(point, in_axes=(0, 0, 0, 0, 0, 1, 1), out_axes=-1)(
-            self.angles.reshape(-1, disks), delta, theta, rate, accel, *self.mesh_samples)
+        grid_loads = jax.vmap(point, in_axes=(0, 0, 0, 0, 0, 0, 1, 1), out_axes=-1)(
+            self.angles.reshape(-1, disks), delta, theta, rate, accel, delta_rate, *self.mesh_samples)
         return jnp.moveaxis(self._analyse(grid_loads.reshape(-1, *self.g.shape)), 0, -1)
 
     def loads(self, q):
@@ -619,8 +634,11 @@ RESTART = 30
 CYCLES = 3
 """GMRES restarts at most."""
 
+CONTACT_CYCLES = 100
+"""GMRES restarts at most in the implicit gradient of a mesh with backlash (``_root_tangent``)."""
 
-def _gmres(matvec, b, preconditioner, tol):
+
+def _gmres(matvec, b, preconditioner, tol, cycles=CYCLES):
     """x = A⁻¹ b by right-preconditioned restarted GMRES (Arnoldi with classical Gram–Schmidt
     twice, Givens rotations), to ‖b − A x‖ ≤ ``tol`` ‖b‖: at most ``CYCLES`` cycles of
     ``RESTART`` steps. Written out rather than jax.scipy's, whose breakdown test mistakes the
@@ -674,7 +692,7 @@ def _gmres(matvec, b, preconditioner, tol):
         return x + preconditioner((y @ basis[:m]).reshape(shape)), jnp.abs(g[j]), count + 1
 
     def unconverged(state):
-        return (state[1] > bound) & (state[2] < CYCLES)
+        return (state[1] > bound) & (state[2] < cycles)
 
     x, _, _ = jax.lax.while_loop(unconverged, cycle, (jnp.zeros_like(b), jnp.asarray(jnp.inf), 0))
     return x
@@ -690,31 +708,68 @@ def solve(reduced, g: Grid, coupling: str, tol: float = 1e-10):
     return problem, x, residual, steps.astype(int)
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
-def _root(problem: Problem, tol: float):
-    """x with R(x) = 0 by Newton's method on the channels (``channel_residual``), its modal
-    residual relative to the forcing R(0) = −Dₒᵤₜᵀ F̂(0), and the steps taken (float)."""
+def channel_root(problem: Problem, tol: float):
+    """Newton's method on the channels (``channel_residual``) from the static state z = 0:
+    the real channel coefficients z, the loads F̂(z), the forcing R(0) = −Dₒᵤₜᵀ F̂(0)
+    (max-norm) and the steps taken. A nonlinear contact takes damped steps with the exact
+    Jacobian (``_damped_step``)."""
     rc, loads = problem.channel_residual(jnp.zeros(problem.channel_shape))
     scale = jnp.maximum(jnp.max(jnp.abs(rc)), 1e-300)
     forcing = jnp.max(jnp.abs(problem.real(_hermitian(loads @ problem.directions, problem.g.leading))))
     # each step solves to a fraction of the final tolerance, not of its own residual
     target = 1e-2 * tol * jnp.linalg.norm(rc)
+    nonlinear = has_backlash(problem.reduced.system)
 
     def step(state):
         z, r, _, _, k = state
+        if nonlinear:
+            return _damped_step(problem, z, r, scale, target) + (k + 1,)
         z = z - _gmres(problem.channel_matrix, r, lambda v: v,
                        jnp.minimum(0.1, target / jnp.linalg.norm(r)))
         r, loads = problem.channel_residual(z)
         return z, r, loads, jnp.max(jnp.abs(r)) / scale, k + 1
 
     def going(state):
-        return (state[3] > tol) & (state[4] < NEWTON_STEPS)
+        return (state[3] > tol) & (state[4] < (NONLINEAR_STEPS if nonlinear else NEWTON_STEPS))
 
-    _, _, loads, _, steps = jax.lax.while_loop(
+    z, _, loads, _, steps = jax.lax.while_loop(
         going, step, (jnp.zeros_like(rc), rc, loads, jnp.asarray(jnp.inf), 0))
+    return z, loads, forcing, steps
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _root(problem: Problem, tol: float):
+    """x with R(x) = 0 (``channel_root``), its modal residual relative to the forcing, and
+    the steps taken (float)."""
+    _, loads, forcing, steps = channel_root(problem, tol)
     x = problem.recover(loads)
     residual = jnp.max(jnp.abs(problem.residual(x))) / jnp.maximum(forcing, 1e-300)
     return x, residual, steps.astype(float)
+
+
+def _damped_step(problem: Problem, z, r, scale, target):
+    """One Newton step of the nonlinear contact (docs/theory.md §15): the exact Jacobian of
+    the channel residual (a jvp, since the contact's slope depends on the state), and the
+    step halved up to ``HALVINGS`` times until the residual falls, so that Newton's method
+    started from the linear mesh's solution reaches a separating one. (z, r, loads, relative
+    residual) after the step."""
+    def matvec(v):
+        return jax.jvp(lambda y: problem.channel_residual(y)[0], (z,), (v,))[1]
+
+    d = _gmres(matvec, r, lambda v: v, jnp.minimum(0.1, target / jnp.linalg.norm(r)))
+    size = jnp.max(jnp.abs(r))
+
+    def worse(trial):
+        return (trial[3] >= size) & (trial[4] < HALVINGS)
+
+    def halve(trial):
+        alpha = 0.5 ** (trial[4] + 1)
+        rn, loads = problem.channel_residual(z - alpha * d)
+        return z - alpha * d, rn, loads, jnp.max(jnp.abs(rn)), trial[4] + 1
+
+    rn, loads = problem.channel_residual(z - d)
+    z, rn, loads, size_n, _ = jax.lax.while_loop(worse, halve, (z - d, rn, loads, jnp.max(jnp.abs(rn)), 0))
+    return z, rn, loads, size_n / scale
 
 
 @_root.defjvp
@@ -728,10 +783,13 @@ def _root_tangent(tol, primals, tangents):
     _, forcing = jax.jvp(lambda p: p.residual(x), (problem,), (tangent,))
     structure = jax.ShapeDtypeStruct(problem.shape, jnp.float64)
     transposed = jax.linear_transpose(problem.precondition, structure)
+    # B(ω)⁻¹ leaves I − B⁻¹J of the rank of the load channels' coefficients: a contact that
+    # separates makes J as large as B, and GMRES needs up to that many steps
+    cycles = CONTACT_CYCLES if has_backlash(problem.reduced.system) else CYCLES
     dx = jax.lax.custom_linear_solve(
         lambda v: jax.jvp(problem.residual, (x,), (v,))[1], -forcing,
-        solve=lambda mv, b: _gmres(mv, b, problem.precondition, 1e-2 * tol),
-        transpose_solve=lambda vm, b: _gmres(vm, b, lambda v: transposed(v)[0], 1e-2 * tol))
+        solve=lambda mv, b: _gmres(mv, b, problem.precondition, 1e-2 * tol, cycles),
+        transpose_solve=lambda vm, b: _gmres(vm, b, lambda v: transposed(v)[0], 1e-2 * tol, cycles))
     return (x, residual, steps), (dx, jnp.zeros_like(residual), jnp.zeros_like(steps))
 
 
@@ -789,7 +847,7 @@ UNSTABLE = 1e-6
 (an undamped mode that no load reaches has |μ| = 1 to round-off)."""
 
 
-def floquet_max(reduced, g: Grid, problem: Problem | None = None):
+def floquet_max(reduced, g: Grid, problem: Problem | None = None, x=None):
     """The largest Floquet multiplier modulus |μ| of the variational equations over one
     mesh period Tm (docs/theory.md §13.4): ξ̇ = (A0 + ΔA(t)) ξ, ξ = (η, η̇),
     A0 = [[0, I], [−K, −D]], ΔA = −(kg(t) − k̄g) [0; V][V; 0]ᵀ with the grid's
@@ -801,7 +859,15 @@ def floquet_max(reduced, g: Grid, problem: Problem | None = None):
     left out: the test is the parametric stability of the mesh, which decides it. A train's
     meshes turn at incommensurate periods: each pair's monodromy over its own mesh period,
     the other meshes at their mean stiffness, and the largest (docs/theory.md §14; the
-    combination resonances of two stages are not tested)."""
+    combination resonances of two stages are not tested).
+
+    A mesh with backlash (docs/theory.md §15): the variational equations of the solution x of
+    ``problem`` see the contact's linearisation (``_backlash.linearised``) along the solution's
+    mesh period at zero shaft angles — a stiffness k(t) and a damping c(t) of the mesh, so
+    ΔA = −[0; V](Δk [V; 0] + Δc [0; V])ᵀ, rank one, whose exponential is exact — over
+    max(``FLOQUET_STEPS``, the grid's samples) steps."""
+    if x is not None and has_backlash(reduced.system):
+        return _contact_floquet_max(problem, x)
     r = reduced
     n = r.frequencies.shape[0]
     left, s, right = problem.modes if problem else _state_modes(_stiffness(r), r.damping)
@@ -823,6 +889,51 @@ def floquet_max(reduced, g: Grid, problem: Problem | None = None):
             return half[:, None] * m, None
 
         monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n, dtype=complex), kg)
+        largest.append(jnp.max(jnp.abs(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy)))))
+    return jnp.max(jnp.stack(largest))
+
+
+def _contact_floquet_max(problem: Problem, x):
+    """``floquet_max`` of the solution x of a system with backlash."""
+    r, g = problem.reduced, problem.g
+    n = r.frequencies.shape[0]
+    left, s, right = problem.modes
+    steps = max(FLOQUET_STEPS, g.mesh_samples)
+    phases = 2 * np.pi * (np.arange(steps) + 0.5) / steps
+    q = problem.coefficients(x)
+    largest = []
+    for p, pair in enumerate(r.system.pairs):
+        if pair.contact == "linear":
+            continue
+        wm = jnp.abs(r.spins[pair.driving]) * pair.teeth[0]
+        h = 2 * jnp.pi / wm / steps
+        # the δ series along the mesh phase (the last axis: the first pair's, the one a
+        # train's backlash may sit on, ``_simulate.plan``), every shaft angle at zero
+        c = (q @ r.mesh_modal[p]).reshape(-1, g.harmonics + 1).sum(axis=0)
+        m = np.arange(c.shape[0])
+        delta = _series_at(c, phases) + r.static_approach[p]
+        rate = _series_at(1j * m * wm * c, phases)
+        kg = _series_at(problem.series[p][0], phases)
+        excitation = _series_at(problem.series[p][1], phases)
+        stiffness, damping = backlash.linearised(
+            pair, kg, backlash.approach(kg, excitation, delta), rate, r.mesh_damping[p])
+        u = right @ r.mesh_modal[p]
+        w = r.mesh_modal[p] @ left
+        half = jnp.exp(s * h / 2)
+
+        def step(m, change, u=u, w=w, h=h, half=half):
+            dk, dc = change
+            a = dk * w + dc * w * s  # (ΔK on δ, ΔC on δ̇) in eigen-coordinates
+            lam = a @ u
+            small = jnp.abs(h * lam) < 1e-8
+            factor = jnp.where(small, -h * (1 - 0.5 * h * lam),
+                               (jnp.exp(-h * lam) - 1) / jnp.where(small, 1.0, lam))
+            m = half[:, None] * m
+            m = m + factor * u[:, None] * (a @ m)[None, :]
+            return half[:, None] * m, None
+
+        monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n, dtype=complex),
+                                    (stiffness - r.mean_kg[p], damping - r.mesh_damping[p]))
         largest.append(jnp.max(jnp.abs(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy)))))
     return jnp.max(jnp.stack(largest))
 

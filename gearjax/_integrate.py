@@ -52,10 +52,12 @@ def _term(coupling: str):
 
 
 def _diffeqsolve(reduced, ts, settings, max_steps: int, saveat,
-                 adjoint=diffrax.RecursiveCheckpointAdjoint()):  # noqa: B008 (immutable)
-    y0 = jnp.zeros(2 * reduced.frequencies.shape[0])  # at rest in the static deflection
+                 adjoint=diffrax.RecursiveCheckpointAdjoint(), y0=None, t1=None):  # noqa: B008 (immutable)
+    if y0 is None:
+        y0 = jnp.zeros(2 * reduced.frequencies.shape[0])  # at rest in the static deflection
     return diffrax.diffeqsolve(
-        _term(settings.coupling), SOLVERS[settings.solver](), t0=0.0, t1=ts[-1], dt0=None,
+        _term(settings.coupling), SOLVERS[settings.solver](), t0=0.0,
+        t1=ts[-1] if t1 is None else t1, dt0=None,
         y0=y0, args=reduced, saveat=saveat, max_steps=max_steps, throw=False, adjoint=adjoint,
         stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol))
 
@@ -81,8 +83,14 @@ def _diffrax_adjoint(kind: str, max_steps: int):
     return diffrax.RecursiveCheckpointAdjoint(checkpoints=min(STORED, max_steps))
 
 
-def integrate(reduced, ts, settings, max_steps: int):
-    """(states at ``ts`` (time × 2n), diffrax result code, steps taken with rejections)."""
+def integrate(reduced, ts, settings, max_steps: int, y0=None, t1=None):
+    """(states at ``ts`` (time × 2n), diffrax result code, steps taken with rejections), from
+    rest in the static deflection; or from the state ``y0`` (the state of ``vector_field``)
+    to ``t1`` > ``ts``, with the state at t1 last: a sweep that continues each speed from the
+    last, through diffrax's own adjoint."""
+    if y0 is not None:
+        return _result(_diffeqsolve(reduced, ts, settings, max_steps, diffrax.SaveAt(ts=ts, t1=True),
+                                    y0=y0, t1=t1))
     if settings.adjoint == "stored":
         from ._adjoint import stored  # the adjoint builds on this module's solve and step
 

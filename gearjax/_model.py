@@ -17,6 +17,7 @@ from ._profiles import HarmonicProfile
 from ._schema import (
     ADDENDUM_REFERENCE,
     BEARING,
+    CONTACT_MODELS,
     DAMPING,
     DAMPING_MODELS,
     GEAR,
@@ -30,7 +31,7 @@ from ._schema import (
     SYSTEM,
     check_key,
 )
-from ._units import m_to_mm
+from ._units import m_to_mm, m_to_um
 from ._validation import (
     ModelError,
     _is_concrete,
@@ -256,6 +257,11 @@ class GearPair(eqx.Module):
     ``HarmonicProfile``, ``TipRelief`` or ``ProfileTable``); ``misalignment``
     (θxm1, θym1, θxm2, θym2) [rad] (Eq. 16).
 
+    Contact (docs/theory.md §15): ``contact = "linear"`` (the default) assumes the teeth never
+    separate; ``"backlash"`` lets them separate and meet on the back flanks across the total
+    ``backlash`` b [m] along the contact normal, the law smoothed over ``contact_smoothing``
+    s [m] (1e-10 to 1e-6 m; b = 0 or b ≥ 4 s, so that the two flanks' smoothings stay apart).
+
     Model options (docs/theory.md §12): ``lever_radius`` "base" (default, Eq. 11) or "pitch"
     (the 2D models of Case 1's references); ``helix_in_normal`` "base" (default:
     the contact normal lies in the base plane, inclined at βb) or "reference"
@@ -295,7 +301,10 @@ class GearPair(eqx.Module):
     stiffness_per_length: Scalar = eqx.field(converter=_f, default=0.0)
     profile_errors: tuple = (HarmonicProfile(), HarmonicProfile())
     misalignment: Float[Array, 4] = eqx.field(converter=_f, default=(0.0,) * 4)
+    backlash: Scalar = eqx.field(converter=_f, default=0.0)
+    contact_smoothing: Scalar = eqx.field(converter=_f, default=1e-8)
     stiffness_model: str = eqx.field(static=True, default="constant")
+    contact: str = eqx.field(static=True, default="linear")
     lever_radius: str = eqx.field(static=True, default="base")
     helix_in_normal: str = eqx.field(static=True, default="base")
     addendum_reference: str = eqx.field(static=True, default="normal")
@@ -308,6 +317,7 @@ class GearPair(eqx.Module):
             ("lever_radius", LEVER_RADII),
             ("helix_in_normal", HELIX_IN_NORMAL),
             ("addendum_reference", ADDENDUM_REFERENCE),
+            ("contact", CONTACT_MODELS),
         ):
             value = getattr(self, field)
             if value not in options:
@@ -330,8 +340,16 @@ class GearPair(eqx.Module):
                 "deg (the transverse pressure angle: standard tooth systems have 14.5-25 deg "
                 "normal, up to ~43 deg transverse on a 60 deg helix)")
         for key in ("helix_angle_deg", "face_width_mm", "addendum_modification", "addendum",
-                    "mounting_angle_deg", "mesh_stiffness_n_per_m", "stiffness_per_length_n_per_m2"):
+                    "mounting_angle_deg", "mesh_stiffness_n_per_m", "stiffness_per_length_n_per_m2",
+                    "backlash_um", "contact_smoothing_um"):
             check_key(where, self, PAIR, key)
+        if (_is_concrete(self.backlash) and _is_concrete(self.contact_smoothing)
+                and 0 < self.backlash < 4 * self.contact_smoothing):
+            raise ModelError(
+                f"{where}.backlash = {m_to_um(self.backlash):g} µm is below 4 × contact_smoothing = "
+                f"{4 * m_to_um(self.contact_smoothing):g} µm; valid: 0 (no backlash: the back flanks "
+                "touch at once, the linear law) or >= 4 contact_smoothing, so that the smoothings "
+                "of the two flanks stay apart")
         if not _traced(self):
             _check_tooth_geometry(self, where)
 

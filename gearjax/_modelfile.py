@@ -306,6 +306,9 @@ def _pair(t: _Table, gear_names: list[str]) -> GearPair:
         helix_in_normal=t.value("helix_in_normal"),
         misalignment=_si(t, "misalignment_mrad"),
         profile_errors=profiles,
+        contact=t.value("contact"),
+        backlash=_si(t, "backlash_um"),
+        contact_smoothing=_si(t, "contact_smoothing_um"),
         name=t.value("name"),
     ))
 
@@ -433,11 +436,13 @@ def _in_key_unit(q: S.Quantity, module):
     return [float(v) / q.to_si for v in values]
 
 
-def _optional_written(q: S.Quantity, value) -> bool:
+def _optional_written(q: S.Quantity, value, module) -> bool:
     """Keys added after the built-in cases were written appear only when they say something,
     so that the files of existing models are unchanged."""
     if q.key in ("cross_stiffness_n_per_m", "cross_damping_n_s_per_m"):
         return any(v != 0 for v in value)
+    if q.key in ("contact", "backlash_um", "contact_smoothing_um"):
+        return module.contact != "linear"
     return True
 
 
@@ -448,7 +453,7 @@ def _leaves(component: S.Component, module, skip=()) -> dict:
         if q.attr is None or q.key in _NOT_WRITTEN or q.key in skip or q.kind in ("ref", "table", "tables"):
             continue
         value = _in_key_unit(q, module)
-        if _optional_written(q, value):
+        if _optional_written(q, value, module):
             out[q.key] = value
     return out
 

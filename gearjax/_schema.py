@@ -297,6 +297,7 @@ BEARING = Component("bearing", "`[[bearing]]`",
 ))
 
 STIFFNESS_MODELS = ("constant", "contact_length", "iso6336")
+CONTACT_MODELS = ("linear", "backlash")
 LEVER_RADII = ("base", "pitch")
 HELIX_IN_NORMAL = ("base", "reference")
 ADDENDUM_REFERENCE = ("normal", "transverse")
@@ -341,6 +342,15 @@ PAIR = Component("pair", "`[[pair]]`",
             choices=HELIX_IN_NORMAL, attr="helix_in_normal"),
     _numbers("misalignment_mrad", "[θxm1, θym1, θxm2, θym2] (Eq. 16)", 4, [0.0] * 4, lo=-100.0, hi=100.0,
              attr="misalignment", index=0),
+    _string("contact", "`\"linear\"` (the teeth never separate) or `\"backlash\"` (drive-side contact, "
+            "separation and back-side contact, [theory §15](theory.md#15-tooth-separation-and-backlash))",
+            "linear", choices=CONTACT_MODELS, attr="contact"),
+    _number("backlash_um", "b, the total backlash along the contact normal (`\"backlash\"` contact)", 0.0,
+            lo=0.0, plausible=(0.0, 5000.0), why="real backlash is 10-1000 um", attr="backlash"),
+    _number("contact_smoothing_um", "s, the smoothing length of the contact law (`\"backlash\"` contact; "
+            "[theory §15.2](theory.md#152-the-smoothed-law))", 0.01, lo=0.0, lo_open=True,
+            plausible=(1e-4, 1.0), why="1e-4 to 1 um: below, the law's kinks defeat the solvers; above, "
+                                        "it blurs the contact of real meshes", attr="contact_smoothing"),
     _number("profile_error_um", "shortcut: an overall profile error ef as a harmonic of the mesh position in "
             "the `\"transmission\"` form, all on the driving gear (the driven gear's is 0)", None, lo=0.0,
             default_doc="none", range_doc="≥ 0; not together with the two tables below"),
@@ -357,6 +367,8 @@ PAIR = Component("pair", "`[[pair]]`",
     Override("mesh_stiffness_n_per_m", "mesh_stiffness_n_per_m"),
     Override("stiffness_per_length_n_per_m2", "stiffness_per_length_n_per_m2"),
     Override("addendum", "addendum"),
+    Override("backlash_um", "backlash_um"),
+    Override("contact_smoothing_um", "contact_smoothing_um"),
     Override("addendum_modification", "addendum_modification", (0, 1)),
     Override("addendum_modification_driving", "addendum_modification", (0,)),
     Override("addendum_modification_driven", "addendum_modification", (1,)),

@@ -28,12 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _backlash as backlash
 from . import _harmonic as harmonic
 from ._assembly import check_memory, pair_state
 from ._dynamics import (
     COUPLINGS,
     check_supports,
     cross_coupled,
+    has_backlash,
     mesh_state,
     modal_damping,
     mode_count,
@@ -181,9 +183,14 @@ def _outputs(reduced, ts, values, rate, mesh=None):
     else:
         kg, excitation = mesh(ts, theta)
     force = -(kg * delta - excitation + reduced.mesh_damping * rate)
+    if has_backlash(system):
+        force = jnp.stack([backlash.mesh_force(pair, kg[:, p], excitation[:, p], delta[:, p],
+                                               rate[:, p], reduced.mesh_damping[p])
+                           for p, pair in enumerate(system.pairs)], axis=1)
     centres = values[:, pairs + disks:].reshape(-1, pairs, 2, 2)  # (time, pair, gear, [LOA, OLOA])
     cos_beta = jnp.stack([jnp.cos(g.base_helix_angle) for g in reduced.geometries])
-    return {
+    contact = {"pair_approach": backlash.approach(kg, excitation, delta)} if has_backlash(system) else {}
+    return {**contact,
         "dte": delta[:, 0],
         "dte_transverse": delta[:, 0] / cos_beta[0],
         "mesh_force": force[:, 0],
@@ -198,23 +205,35 @@ def _outputs(reduced, ts, values, rate, mesh=None):
     }
 
 
-def solve(system, settings: Settings, run: Plan):
+def solve(system, settings: Settings, run: Plan, initial=None):
     """The pure core: one steady-state run → time histories and the solver's status.
 
-    jit/vmap/grad-able in ``system`` (its speed, torque and every float leaf).
+    jit/vmap/grad-able in ``system`` (its speed, torque and every float leaf). The time
+    engine starts at rest in the static deflection, or from the state ``initial`` (2n: ω η,
+    η̇ in the retained modes, which do not depend on the speed) and then also returns the
+    ``final`` state at the window's end, whole revolutions on: a sweep that continues each
+    speed from the last (``_sweep.sweep``'s ``direction``).
     """
     if settings.method == "harmonic":
         return _solve_harmonic(system, settings, run)
     reduced = reduce(system, run.n_rigid, run.n_keep, run.bearing_ritz)
     omega = reduced.frequencies
     start, ts = _time_grid(system, reduced, settings, run)
-    ys, code, steps = integrate(reduced, ts, settings, run.max_steps)
+    if initial is None:
+        ys, code, steps = integrate(reduced, ts, settings, run.max_steps)
+    else:
+        end = start + run.revolutions * 2 * jnp.pi / _driving_speed(system)
+        ys, code, steps = integrate(reduced, ts, settings, run.max_steps, initial, end)
+        final, ys = ys[-1], ys[:-1]
     n = omega.shape[0]
     rows, static = output_rows(reduced)
     out = _outputs(reduced, ts, (ys[:, :n] / omega) @ rows.T + static, ys[:, n:] @ reduced.mesh_modal.T)
+    out.update(contact_outputs(system, out, run.revolutions))
     out["time"] = ts - start
     out["status"] = jnp.where((code == 0) & ~jnp.all(jnp.isfinite(ys)), NON_FINITE, code)
     out["steps"] = steps
+    if initial is not None:
+        out["final"] = final
     return out
 
 
@@ -245,13 +264,14 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
         problem, centres, run.samples, per_mesh, start)], axis=1) + static
     out = _outputs(reduced, ts, values, series[:, mesh:],
                    lambda ts, theta: harmonic.sampled_mesh_state(reduced, ts, theta, per_mesh))
+    out.update(contact_outputs(system, out, run.revolutions))
     if run.torus:  # a train's period is too long to sample: the statistics from the torus
         out["torus"] = harmonic.torus_statistics(problem, x, rows, static, out)
     elif 2 * max(grid.shaft_orders) < run.samples // (per_mesh * run.revolutions):
         rms = harmonic.sampled_rms(problem, centres, per_mesh).reshape(pairs, 2, 2)
         out["loa_rms_m"], out["oloa_rms_m"] = rms[0, :, 0], rms[0, :, 1]
     out["time"] = ts - start
-    mu = harmonic.floquet_max(reduced, grid, problem)
+    mu = harmonic.floquet_max(reduced, grid, problem, x)
     finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)
     # planned without a shaft's angle (its disks had no eccentricity then): no garbage instead
     still = jnp.asarray([system.disks[d].eccentricity != 0 for d in grid.still] or [False])
@@ -262,6 +282,24 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
     out.update(harmonics=jnp.asarray(grid.harmonics), residual=residual, floquet_max=mu,
                tail_energy=harmonic.tail_energy(problem, x))
     return out
+
+
+CONTACT = ("separation_fraction", "back_contact_fraction", "impacts_per_revolution")
+"""A mesh with backlash: the fractions of the period apart and on the back flanks, and the
+impacts per revolution of the first pair's driving gear (``_backlash.contact_fractions``)."""
+
+
+def contact_outputs(system, out: dict, revolutions: int) -> dict:
+    """``CONTACT`` of every pair from the approach histories (``pair_`` + each, (pairs,); NaN
+    for a linear pair) and the first pair's under the plain keys; {} without backlash."""
+    if "pair_approach" not in out:
+        return {}
+    fractions = [backlash.contact_fractions(pair, out["pair_approach"][:, p], revolutions)
+                 for p, pair in enumerate(system.pairs)]
+    linear = np.array([pair.contact == "linear" for pair in system.pairs])
+    per_pair = {"pair_" + k: jnp.where(linear, jnp.nan, jnp.stack([f[k] for f in fractions]))
+                for k in CONTACT}
+    return {**per_pair, **{k: per_pair["pair_" + k][0] for k in CONTACT}}
 
 
 def torus_summary(torus: dict) -> dict:
@@ -342,6 +380,12 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1, varied=()) 
     samples = revolutions * z1 * settings.samples_per_mesh
     decay, top = _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution)
     if settings.method == "harmonic":
+        later = [pair.name for pair in system.pairs[1:] if pair.contact == "backlash"]
+        if later:
+            raise ModelError(
+                f"pair {later[0]!r}: backlash on a later stage of a train is not solved by "
+                "harmonic balance (only the first pair's mesh period carries the contact's Floquet "
+                "test); give that pair contact = \"linear\" or use method='time'")
         count = settings.harmonics or harmonic.harmonic_count(top / (2 * np.pi), mesh_hz.min())
         # a train's period beyond the window: histories over the window, statistics over the
         # torus (along a short period the stages' coinciding frequencies interfere, and only
@@ -532,6 +576,9 @@ def contact_warning(result) -> str | None:
     else:
         stats, rpm = [result], result["rpm"]
     rpm = np.atleast_1d(np.asarray(rpm, float))
+    if all(CONTACT[0] in s and np.all(np.isfinite(_every_pair(s, CONTACT[0], len(rpm), np.sum)))
+           for s in stats):
+        return None  # every mesh has backlash: a negative force is back-side contact
     low = np.min([_every_pair(s, "mesh_force_min_n", len(rpm), np.min) for s in stats], axis=0)
     tension = np.max([_every_pair(s, "tension_fraction", len(rpm), np.max) for s in stats], axis=0)
     bad = np.flatnonzero(low < 0)
@@ -596,6 +643,8 @@ class Response:
     residual: float | None = None
     floquet_max: float | None = None
     tail_energy: float | None = None
+    # a mesh with backlash: ``CONTACT`` per pair (``contact_outputs``), else None
+    contact: dict | None = None
 
     @staticmethod
     def rms(x):
@@ -607,8 +656,14 @@ class Response:
         return np.ptp(np.asarray(x), axis=0)
 
     def summary(self) -> dict:
-        if self.statistics is not None:
-            return self._torus_summary()
+        summary = self._torus_summary() if self.statistics is not None else self._window_summary()
+        if self.contact is not None:
+            summary.update({k: float(self.contact[k][0]) for k in CONTACT})
+            for p, entry in enumerate(summary["pairs"].values()):
+                entry.update({k: float(self.contact[k][p]) for k in CONTACT})
+        return summary
+
+    def _window_summary(self) -> dict:
         return {
             "rpm": self.rpm,
             "dte_rms_m": float(self.rms(self.dte)),
@@ -678,6 +733,10 @@ class Response:
                  f"  mesh force                mean {summary['mesh_force_mean_n']:.2f} N, "
                  f"RMS {summary['mesh_force_rms_n']:.3f} N, min {summary['mesh_force_min_n']:.2f} N "
                  f"({100 * summary['tension_fraction']:.1f} % of the period in tension)"]
+        if self.contact is not None:
+            lines.append(f"  contact (backlash)        {100 * summary['separation_fraction']:.1f} % of the "
+                         f"period apart, {100 * summary['back_contact_fraction']:.1f} % on the back "
+                         f"flanks, {summary['impacts_per_revolution']:.3g} impacts per revolution")
         for g, name in enumerate(("driving", "driven")):
             lines.append(f"  {name:<7} gear centre RMS  LOA {m_to_um(summary['loa_rms_m'][g]):.5f} µm, "
                          f"OLOA {m_to_um(summary['oloa_rms_m'][g]):.5f} µm")
@@ -741,6 +800,7 @@ def simulate(system, *, rpm=None, torque=None, settings: Settings | None = None,
         pair_loa=out["pair_loa"], pair_oloa=out["pair_oloa"],
         mesh_frequency_hz=tuple(mesh_frequencies(system, float(system.speed))[0].tolist()),
         statistics=torus_summary(out["torus"]) if "torus" in out else None,
+        contact={k: out["pair_" + k] for k in CONTACT} if "pair_" + CONTACT[0] in out else None,
         **({"harmonics": int(out["harmonics"]), "residual": float(out["residual"]),
             "floquet_max": float(out["floquet_max"]), "tail_energy": float(out["tail_energy"])}
            if settings.method == "harmonic" else {}),

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._model import System
-from ._simulate import Plan, Settings, contact_statistics, solve, torus_summary
+from ._simulate import CONTACT, Plan, Settings, contact_statistics, solve, torus_summary
 
 
 def _rms(x):
@@ -47,6 +47,8 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
         "steps": out["steps"],
         # the harmonic engine's own measures (``_simulate._solve_harmonic``)
         **{k: out[k] for k in HARMONIC if k in out},
+        # a mesh with backlash: its contact (``_simulate.contact_outputs``)
+        **{k: out[k] for k in (*CONTACT, *("pair_" + c for c in CONTACT)) if k in out},
     }
     # a train's harmonic balance: over the torus, not a window of its long period
     return {**stats, **torus_summary(out["torus"])} if "torus" in out else stats

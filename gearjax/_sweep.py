@@ -14,7 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _harmonic as harmonic
+from ._dynamics import reduce
 from ._simulate import (
+    CONTACT,
     Settings,
     batch_size,
     check_dynamics_memory,
@@ -23,10 +25,11 @@ from ._simulate import (
     mesh_frequencies,
     pair_names,
     plan,
+    solve,
     write_csv,
 )
+from ._steady import at_speed, steady_state
 from ._steady import statistics as statistics
-from ._steady import steady_state
 from ._units import m_to_um, rpm_to_rad_per_s
 from ._validation import ModelError
 
@@ -56,7 +59,8 @@ def pair_lists(stats: dict, names, mesh_hz) -> dict:
         return {}
     out = {}
     for p, name in enumerate(names):
-        entry = {key: np.asarray(stats[PER_PAIR + key])[:, p].tolist() for key in PAIR_STATISTICS}
+        entry = {key: np.asarray(stats[PER_PAIR + key])[:, p].tolist() for key in
+                 (*PAIR_STATISTICS, *CONTACT) if PER_PAIR + key in stats}
         if mesh_hz is not None:
             entry["mesh_frequency_hz"] = np.asarray(mesh_hz)[:, p].tolist()
         out[name] = entry
@@ -296,8 +300,45 @@ def _run(system, speeds, settings, chunk, progress):
     return stats, run
 
 
+def _continued(system, speed, initial, settings, run):
+    """``steady_state`` at ``speed`` from the state ``initial``, and the state at its end."""
+    out = solve(at_speed(system, speed), settings, run, initial)
+    return statistics(out), out["final"]
+
+
+_continued_jit = jax.jit(_continued, static_argnums=(3, 4))
+
+
+def _run_continued(system, speeds, settings, direction, progress):
+    """``_run`` one speed after another in ``direction`` ("up": increasing), each from the
+    state the last one ended in, the first from rest in the static deflection: with a
+    nonlinear mesh the branch a sweep stays on, so that an up- and a down-sweep find both
+    sides of a hysteresis loop (docs/theory.md §15.3)."""
+    if settings.method != "time":
+        raise ModelError(f"direction = {direction!r} continues the time engine's state from speed "
+                         "to speed; give method='time' (--method time), or follow the harmonic "
+                         "engine's response curve round its folds with gearjax.response_curve "
+                         "(gearjax response-curve)")
+    run = plan(system, settings, speeds)
+    modes = jax.eval_shape(lambda s: reduce(s, run.n_rigid, run.n_keep, run.bearing_ritz).frequencies,
+                           system).shape[0]
+    state = jnp.zeros(2 * modes)
+    order = np.argsort(speeds, kind="stable")
+    stats = {}
+    for done, i in enumerate(order if direction == "up" else order[::-1]):
+        out, state = jax.device_get(_continued_jit(system, jnp.asarray(speeds[i]), state, settings, run))
+        for k, v in out.items():
+            stats.setdefault(k, np.zeros((len(speeds), *np.shape(v)), np.asarray(v).dtype))[i] = v
+        progress_bar(done + 1, len(speeds), progress)
+    check_status(stats["status"], f"{settings.coupling} coupling, {direction}-sweep")
+    return stats, run
+
+
+DIRECTIONS = ("up", "down")
+
+
 def sweep(system, rpm, *, coupling: str = "full", chunk: int = 16, progress: bool | None = None,
-          **options) -> SweepResult:
+          direction: str | None = None, **options) -> SweepResult:
     """Steady-state statistics over input speeds ``rpm`` (vmapped, chunked).
 
     **Arguments**
@@ -306,6 +347,10 @@ def sweep(system, rpm, *, coupling: str = "full", chunk: int = 16, progress: boo
       Γ = (R′ − R)/R′ with R′ the RMS with coupling terms, R without).
     - ``chunk``: speeds per compiled batch; ``progress``: a progress bar on stderr
       (default: when stderr is a terminal and there is more than one chunk).
+    - ``direction``: None (every speed from rest, in parallel), or "up"/"down": the time
+      engine one speed after another in increasing/decreasing speed, each from the state
+      the last ended in — a nonlinear mesh's branch (docs/theory.md §15.3). Results are in
+      the order of ``rpm`` either way.
     - further keywords go to ``Settings`` (``method="harmonic"``, ``harmonics``, …).
     """
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
@@ -315,20 +360,28 @@ def sweep(system, rpm, *, coupling: str = "full", chunk: int = 16, progress: boo
         raise ModelError(f"coupling = {coupling!r}; valid values: full, simplified, both")
     if not isinstance(chunk, int) or chunk < 1:
         raise ModelError(f"chunk = {chunk!r}; valid range: integer >= 1")
+    if direction not in (None, *DIRECTIONS):
+        raise ModelError(f"direction = {direction!r}; valid values: up, down (or None)")
     chunk = min(chunk, len(rpm))
     if progress is None:
         progress = sys.stderr.isatty() and len(rpm) > chunk
     speeds = rpm_to_rad_per_s(rpm)
     first = "simplified" if coupling == "simplified" else "full"
     settings = Settings(coupling=first, **options)
-    stats, run = _run(system, speeds, settings, chunk, progress)
+
+    def run_all(settings):
+        if direction is None:
+            return _run(system, speeds, settings, chunk, progress)
+        return _run_continued(system, speeds, settings, direction, progress)
+
+    stats, run = run_all(settings)
     meta = {"modes": run.n_keep, "max_steps": run.max_steps, "samples": run.samples}
     # every pair's name and mesh frequency, for the per-pair outputs of a train
     common = dict(meta=meta, method=settings.method, pair_names=pair_names(system),
                   mesh_frequency_hz=mesh_frequencies(system, speeds))
     if coupling != "both":
         return SweepResult(rpm=rpm, coupling=coupling, stats=stats, **common)
-    simple, _ = _run(system, speeds, Settings(coupling="simplified", **options), chunk, progress)
+    simple, _ = run_all(Settings(coupling="simplified", **options))
     gamma = {d: (stats[f"{d}_rms_m"] - simple[f"{d}_rms_m"]) / stats[f"{d}_rms_m"] for d in ("loa", "oloa")}
     return SweepResult(rpm=rpm, coupling=coupling, stats=stats, simplified=simple,
                        gamma_loa=gamma["loa"], gamma_oloa=gamma["oloa"], **common)

@@ -166,3 +166,54 @@ def two_stage(teeth=(20, 40, 20, 40), n=4, torque=150.0, stiffness_model="contac
                          mounting_angle=np.radians(60.0), **{key: k0[1]}, **common))
     return gj.System(shafts=shafts, disks=tuple(disks), bearings=bearings, pairs=pairs,
                      speed=speed_rpm * np.pi / 30, torque=torque)
+
+
+MESH_OSCILLATOR = dict(kg=2e7, polar_inertia=0.03, teeth=30, module=0.003, mesh_ratio=0.05)
+"""The torsional mesh oscillator of Kahraman & Singh (1990) as a gearjax model
+(``mesh_oscillator``): a spur pair with constant kg on short, stiff shafts and bearings."""
+
+
+def mesh_oscillator(*, torque=10.0, error=1e-6, backlash=2.5e-6, contact="backlash", rpm=1000.0,
+                    smoothing=1e-8, bearing=2e10, kg=MESH_OSCILLATOR["kg"],
+                    mesh_ratio=MESH_OSCILLATOR["mesh_ratio"], stiffness_model="constant"):
+    """Two 30-tooth, 3 mm spur gears (Ip = 0.03 kg m²) each at one end of a one-element shaft
+    0.1 m long and 0.1 m thick with a collar (Ip = 0.03 kg m²) at the other end, bearings of
+    ``bearing`` [N/m] at both ends, the mesh damper ζm = ``mesh_ratio``, a harmonic
+    transmission error of amplitude ``error`` [m] at the mesh frequency and ``torque`` [N m].
+    Gears and collars are made heavy (200 kg, 5 kg m² about a diameter), so that the stiff
+    parts' modes stay within 20× the mesh mode and the time engine takes a few thousand
+    steps per run. The gear centres' motion and the shafts' torsion hold about 1e-3 of the
+    mesh mode's energy, so the model is the one-degree-of-freedom
+    m_e ẍ + c ẋ + kg f(x − ē) = F̄ with m_e = I/(2 Rb²), I the polar inertia of a shaft
+    line (``line_inertia``), to that order (docs/theory.md §15.4)."""
+    shafts = tuple(gj.Shaft(lengths=[0.1], outer_diameters=[0.1], inner_diameters=[0.0], elements=(1,),
+                            name=name, youngs_modulus=2.1e11, poisson_ratio=0.3, density=7800.0)
+                   for name in ("driving shaft", "driven shaft"))
+    inertia = MESH_OSCILLATOR["polar_inertia"]
+    disks = tuple(gj.Disk(mass=200.0, transverse_inertia=5.0, polar_inertia=ip, shaft=j, node=k, name=name)
+                  for (j, k), ip, name in zip(((0, 0), (1, 0), (0, 1), (1, 1)), (inertia, inertia) + COLLARS,
+                                              ("driving gear", "driven gear", "collar 1", "collar 2")))
+    bearings = tuple(gj.Bearing(stiffness=[bearing, bearing, 0, 0, 0, 0],
+                                damping=[2e5, 2e5, 0, 2e3, 2e3, 0], shaft=j, node=k)
+                     for j in (0, 1) for k in (0, 1))
+    z = MESH_OSCILLATOR["teeth"]
+    pair = gj.GearPair(teeth=[z, z], module=MESH_OSCILLATOR["module"], pressure_angle=np.radians(20.0),
+                       helix_angle=0.0, face_width=0.02, driving=0, driven=1, mesh_stiffness=kg,
+                       stiffness_per_length=kg / 0.02 / 1.6, stiffness_model=stiffness_model,
+                       profile_errors=(gj.HarmonicProfile(amplitude=error, form="transmission"),
+                                       gj.HarmonicProfile()),
+                       contact=contact, backlash=backlash, contact_smoothing=smoothing)
+    return gj.System(shafts=shafts, disks=disks, bearings=bearings, pairs=(pair,),
+                     speed=rpm * np.pi / 30, torque=torque,
+                     damping=gj.Damping(mesh_ratio=mesh_ratio, model="mesh"))
+
+
+COLLARS = (0.03, 0.02)
+"""The collars' polar inertias [kg m²]: unequal, so that each shaft's twist moves the mesh
+(equal ones have a twist mode with δ = 0, which no damper reaches)."""
+
+
+def line_inertia():
+    """The polar inertias [kg m²] of ``mesh_oscillator``'s two shaft lines: gear, collar and
+    the shaft's ρ π d⁴ L / 32."""
+    return np.array(COLLARS) + MESH_OSCILLATOR["polar_inertia"] + 7800.0 * np.pi * 0.1**4 * 0.1 / 32

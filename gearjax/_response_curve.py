@@ -1,0 +1,196 @@
+"""The response curve of a nonlinear mesh over speed, round its folds (docs/theory.md §15.5).
+
+With backlash the periodic steady state is a curve in (coefficients, speed) that bends over
+near a resonance: between two folds three steady states coexist, the middle one unstable, and
+a sweep jumps from one sheet to the other at the folds. ``response_curve`` follows the
+harmonic-balance solution along that curve by pseudo-arclength continuation
+(``_continuation.trace``) in the channel coefficients z of the Newton method
+(``_harmonic.Problem.channel_residual``) and the input speed, and reports, at every point, the
+statistics, the largest Floquet multiplier (stable or not) and, between points, the fold
+(jump) speeds.
+
+The residual's speed derivative is a central difference in the speed: the channel residual
+reads the speed through the state-space eigenvectors of B(ω)⁻¹, which the engine does not
+differentiate (``_harmonic._state_modes``). It feeds only the tangent and the bordered
+Newton matrix, not the residual that each point solves, so it costs convergence speed at most.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _backlash as backlash
+from . import _harmonic as harmonic
+from ._continuation import trace
+from ._dynamics import reduce
+from ._simulate import Settings, plan
+from ._steady import at_speed
+from ._units import rad_per_s_to_rpm, rpm_to_rad_per_s
+from ._validation import ModelError, check_positive
+
+FD_STEP = 1e-6
+"""The central difference's relative step in speed (``_residual``)."""
+
+
+def _problem(system, speed, settings: Settings, run):
+    reduced = reduce(at_speed(system, speed), run.n_rigid, run.n_keep, run.bearing_ritz)
+    return harmonic.Problem(reduced, run.grid, settings.coupling)
+
+
+def _residual(system, settings, run, shape, z, rpm):
+    """Rc(z) at ``rpm`` (flat), its derivative in the speed by a central difference."""
+
+    @jax.custom_jvp
+    def channel(z, rpm):
+        return _problem(system, rpm_to_rad_per_s(rpm), settings, run).channel_residual(
+            z.reshape(shape))[0].reshape(-1)
+
+    @channel.defjvp
+    def _(primals, tangents):
+        z, rpm = primals
+        dz, drpm = tangents
+        problem = _problem(system, rpm_to_rad_per_s(rpm), settings, run)
+        r, along_z = jax.jvp(lambda y: problem.channel_residual(y.reshape(shape))[0].reshape(-1),
+                             (z,), (dz,))
+        h = FD_STEP * rpm
+        along_rpm = (channel(z, rpm + h) - channel(z, rpm - h)) / (2 * h)
+        return r, along_z + along_rpm * drpm
+
+    return channel(z, rpm)
+
+
+def _point(system, settings, run, shape, z, rpm):
+    """The statistics of the steady state with channel coefficients z at ``rpm``: DTE RMS and
+    peak-to-peak [m], mesh-force RMS and minimum [N], the contact fractions of the first pair
+    over the grid's samples, and the largest Floquet multiplier."""
+    problem = _problem(system, rpm_to_rad_per_s(rpm), settings, run)
+    r = problem.reduced
+    z = problem.coefficients(z.reshape(shape))
+    _, loads = problem.channel_residual(problem.real(z))
+    x = problem.recover(loads)
+    pair = r.system.pairs[0]
+    delta = problem._synthesise(z[..., 0]).reshape(-1) + r.static_approach[0]
+    rate = problem._synthesise(1j * problem.omega * z[..., 0]).reshape(-1)
+    kg, kge = (f[0].reshape(-1) for f in (problem.kg, problem.kge))
+    force = backlash.mesh_force(pair, kg, kge, delta, rate, r.mesh_damping[0])
+    fractions = backlash.contact_fractions(pair, backlash.approach(kg, kge, delta), 1.0)
+    return {"dte_rms_m": jnp.std(delta), "dte_pp_m": jnp.max(delta) - jnp.min(delta),
+            "mesh_force_rms_n": jnp.std(force), "mesh_force_min_n": jnp.min(force),
+            "separation_fraction": fractions["separation_fraction"],
+            "back_contact_fraction": fractions["back_contact_fraction"],
+            "floquet_max": harmonic.floquet_max(r, run.grid, problem, x)}
+
+
+@dataclass(frozen=True)
+class ResponseCurve:
+    """A traced response curve: per point the input speed ``rpm`` and the statistics (SI), the
+    largest Floquet multiplier and whether the steady state is ``stable``; the fold (jump)
+    speeds ``folds_rpm``; the retained ``harmonics``."""
+
+    rpm: np.ndarray
+    dte_rms_m: np.ndarray
+    dte_pp_m: np.ndarray
+    mesh_force_rms_n: np.ndarray
+    mesh_force_min_n: np.ndarray
+    separation_fraction: np.ndarray
+    back_contact_fraction: np.ndarray
+    floquet_max: np.ndarray
+    stable: np.ndarray
+    folds_rpm: np.ndarray
+    harmonics: int
+
+    def branches(self) -> list[dict]:
+        """The curve cut where its stability changes: each piece's ``stable`` and its points'
+        ``rpm`` and ``dte_rms_m`` (neighbouring pieces share their end point)."""
+        cuts = np.flatnonzero(self.stable[1:] != self.stable[:-1]) + 1
+        pieces = []
+        for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(self.rpm)]):
+            end = min(hi + 1, len(self.rpm))
+            pieces.append({"stable": bool(self.stable[lo]), "rpm": self.rpm[lo:end].tolist(),
+                           "dte_rms_m": self.dte_rms_m[lo:end].tolist()})
+        return pieces
+
+    def to_json(self) -> dict:
+        keys = ("rpm", "dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n",
+                "separation_fraction", "back_contact_fraction", "floquet_max", "stable")
+        return {**{k: np.asarray(getattr(self, k)).tolist() for k in keys},
+                "folds_rpm": self.folds_rpm.tolist(), "branches": self.branches(),
+                "method": "harmonic", "harmonics": self.harmonics}
+
+    def figure(self, title: str | None = None):
+        """The DTE RMS over speed, stable points solid and unstable dashed, the folds marked."""
+        from ._plot import response_curve_figure
+
+        return response_curve_figure(self, title=title)
+
+
+def response_curve(system, rpm_start: float, rpm_stop: float, *, coupling: str = "full",
+                   step: float = 0.02, max_points: int = 2000, **options) -> ResponseCurve:
+    """The harmonic-balance steady state of ``system`` from ``rpm_start`` to ``rpm_stop``
+    [rpm], followed round the folds of a mesh with backlash (docs/theory.md §15.5).
+
+    ``coupling``: "full" or "simplified"; ``step``: the first arclength step (in the curve's
+    scaled variables, the speed range being 1); ``max_points``: the most points traced; further
+    keywords go to ``Settings`` (``harmonics``, ``harmonic_tol``). The harmonic count is the
+    engine's rule at the lower speed unless ``harmonics`` is given. A linear mesh's curve has
+    no folds; it is traced all the same.
+
+    Raises ``ModelError`` for bad input before anything is compiled, and
+    ``_continuation.ContinuationError`` (an ``IntegrationError``) when the continuation
+    cannot go on, e.g. fails to turn a fold — with more harmonics or a smaller ``step`` it
+    may.
+    """
+    for name, value in (("rpm_start", rpm_start), ("rpm_stop", rpm_stop)):
+        check_positive(name, value, "rpm")
+    if rpm_start == rpm_stop:
+        raise ModelError(f"rpm_start = rpm_stop = {rpm_start:g} rpm; give a range of speeds")
+    if coupling not in ("full", "simplified"):
+        raise ModelError(f"coupling = {coupling!r}; valid values: full, simplified")
+    if len(system.pairs) != 1:
+        raise ModelError(f"response_curve follows a single gear pair; this system has "
+                         f"{len(system.pairs)} pairs")
+    settings = Settings(method="harmonic", coupling=coupling, **options)
+    speeds = rpm_to_rad_per_s(np.array([rpm_start, rpm_stop], float))
+    run = plan(system, settings, speeds)
+    if not harmonic.eccentric_shafts(system):  # nothing turns with the shafts: the mesh phase alone
+        g = run.grid
+        run = replace(run, grid=replace(g, shaft_orders=(0,) * g.leading, shaft_samples=(1,) * g.leading,
+                                        orders=((-1, 0),) * len(g.orders)))
+    problem = jax.eval_shape(lambda s: _problem(system, s, settings, run), speeds[0])
+    shape = (*problem.shape[:-1], problem.inputs.shape[0])
+    residual = functools.partial(_residual, system, settings, run, shape)
+    # the start: Newton's method on the channels, from the linear mesh's static state
+    start = _solve_channels(system, settings, run, float(speeds[0]))
+    size = np.maximum(np.sqrt(np.mean(np.abs(start.reshape(-1, shape[-1])) ** 2, axis=0)), 1e-30)
+    x_scale = np.broadcast_to(size * np.sqrt(start.size), shape).reshape(-1)
+    branch = trace(residual, start.reshape(-1), float(rpm_start), float(rpm_stop), x_scale=x_scale,
+                   lam_scale=abs(rpm_stop - rpm_start), step=step, max_step=max(0.1, step),
+                   max_points=max_points)
+    point = jax.jit(jax.vmap(functools.partial(_point, system, settings, run, shape)))
+    stats = jax.device_get(point(jnp.asarray(branch.x), jnp.asarray(branch.lam)))
+    mu = np.asarray(stats["floquet_max"])
+    return ResponseCurve(rpm=np.asarray(branch.lam), **{k: np.asarray(v) for k, v in stats.items()},
+                         stable=mu <= 1 + harmonic.UNSTABLE, folds_rpm=np.asarray(branch.folds),
+                         harmonics=run.grid.harmonics)
+
+
+def _solve_channels(system, settings, run, speed):
+    """The channel coefficients of the steady state at ``speed`` [rad/s] (``_harmonic._root``'s
+    Newton method, with the damped steps of a nonlinear mesh), real (2, …)."""
+
+    def solve(speed):
+        problem = _problem(system, speed, settings, run)
+        z = harmonic.channel_root(problem, settings.harmonic_tol)[0]
+        return z, jnp.max(jnp.abs(problem.channel_residual(z)[0]))
+
+    z, size = jax.device_get(jax.jit(solve)(speed))
+    if not np.isfinite(size):
+        raise ModelError(f"the steady state at {rad_per_s_to_rpm(speed):g} rpm did not converge; "
+                         "start the curve at another speed")
+    return np.asarray(z)
+
