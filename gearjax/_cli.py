@@ -99,14 +99,21 @@ def _speed(text: str) -> float:
     return value
 
 
-def _modes(text: str) -> int:
+def _integer(text: str, least: int = 1) -> int:
+    """An integer >= ``least`` (modes, periods, chunks, steps; ``--max-points``: 2, a curve's
+    two ends)."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid range: integer >= 1") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is out of range; valid range: integer >= 1")
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an integer; valid range: integer >= {least}") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"{value} is out of range; valid range: integer >= {least}")
     return value
+
+
+def _modes(text: str) -> int:
+    return _integer(text)
 
 
 def _speed_range(text: str) -> tuple[float, float, int]:
@@ -160,14 +167,7 @@ def _arclength_step(text: str) -> float:
 
 
 def _max_points(text: str) -> int:
-    """``response-curve --max-points``: an integer >= 2 (a curve has two ends at least)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid range: integer >= 2") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"{value} is out of range; valid range: integer >= 2")
-    return value
+    return _integer(text, 2)
 
 
 def _assignment(text: str) -> tuple[str, float]:

@@ -343,7 +343,7 @@ PAIR = Component("pair", "`[[pair]]`",
     _numbers("misalignment_mrad", "[θxm1, θym1, θxm2, θym2] (Eq. 16)", 4, [0.0] * 4, lo=-100.0, hi=100.0,
              attr="misalignment", index=0),
     _string("contact", "`\"linear\"` (the teeth never separate) or `\"backlash\"` (drive-side contact, "
-            "separation and back-side contact, [theory §15](theory.md#15-tooth-separation-and-backlash))",
+            "separation and back-side contact, [theory §15](theory.md#15-contact-and-tooth-separation))",
             "linear", choices=CONTACT_MODELS, attr="contact"),
     _number("backlash_um", "b, the total backlash along the contact normal (`\"backlash\"` contact)", 0.0,
             lo=0.0, plausible=(0.0, 5000.0), why="real backlash is 10-1000 um", attr="backlash"),

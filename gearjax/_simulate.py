@@ -733,7 +733,7 @@ class Response:
                  f"  mesh force                mean {summary['mesh_force_mean_n']:.2f} N, "
                  f"RMS {summary['mesh_force_rms_n']:.3f} N, min {summary['mesh_force_min_n']:.2f} N "
                  f"({100 * summary['tension_fraction']:.1f} % of the period in tension)"]
-        if self.contact is not None:
+        if "separation_fraction" in summary:  # a mesh with backlash
             lines.append(f"  contact (backlash)        {100 * summary['separation_fraction']:.1f} % of the "
                          f"period apart, {100 * summary['back_contact_fraction']:.1f} % on the back "
                          f"flanks, {summary['impacts_per_revolution']:.3g} impacts per revolution")
