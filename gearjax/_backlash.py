@@ -59,11 +59,9 @@ def correction(pair, kg, excitation, delta, rate, damper):
 
 
 def linearised(pair, kg, p, rate, damper):
-    """(∂F/∂δ, ∂F/∂δ̇) of the mesh force along the motion (p = ē − δ): the stiffness
+    """(∂F/∂δ, ∂F/∂δ̇) of a backlash mesh's force along the motion (p = ē − δ): the stiffness
     kg f_s′(p) − c δ̇ f_s″(p) and the damping c f_s′(p) that the variational equations of a
-    periodic solution see (``_harmonic.floquet_max``); kg and c for the linear mesh."""
-    if pair.contact == "linear":
-        return kg, damper + 0.0 * kg
+    periodic solution see (``_harmonic.floquet_max``)."""
     slope_of = lambda q: law(q, pair.backlash, pair.contact_smoothing)[1]  # noqa: E731
     slope, curvature = jax.jvp(slope_of, (p,), (jnp.ones_like(p),))
     return kg * slope - damper * rate * curvature, damper * slope

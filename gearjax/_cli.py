@@ -392,9 +392,7 @@ def _parser() -> _Parser:
                       "continuation): stable and unstable branches and the jump speeds")
     p.add_argument("--rpm", type=_speed_span, required=True, metavar="START:STOP",
                    help="input-shaft speeds [rpm] > 0: the curve is traced from START to STOP")
-    p.add_argument("--harmonics", type=_harmonics, metavar="N",
-                   help="the mesh harmonics retained (default: enough to cover the retained "
-                        "modes at the lower speed)")
+    _harmonics_option(p)
     p.add_argument("--coupling", choices=("full", "simplified"), default="full",
                    help="eccentricity forces: full (Eq. 28, default) or simplified (Eq. 30)")
     p.add_argument("--step", type=_arclength_step, default=0.02, metavar="S",

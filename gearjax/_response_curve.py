@@ -70,9 +70,9 @@ def _point(system, settings, run, shape, z, rpm):
     over the grid's samples, and the largest Floquet multiplier."""
     problem = _problem(system, rpm_to_rad_per_s(rpm), settings, run)
     r = problem.reduced
-    z = problem.coefficients(z.reshape(shape))
-    _, loads = problem.channel_residual(problem.real(z))
+    _, loads = problem.channel_residual(z.reshape(shape))
     x = problem.recover(loads)
+    z = problem.coefficients(z.reshape(shape))
     pair = r.system.pairs[0]
     delta = problem._synthesise(z[..., 0]).reshape(-1) + r.static_approach[0]
     rate = problem._synthesise(1j * problem.omega * z[..., 0]).reshape(-1)

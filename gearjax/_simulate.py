@@ -182,14 +182,16 @@ def _outputs(reduced, ts, values, rate, mesh=None):
         kg, excitation = jax.vmap(lambda t, th: mesh_state(reduced, t, th))(ts, theta)
     else:
         kg, excitation = mesh(ts, theta)
-    force = -(kg * delta - excitation + reduced.mesh_damping * rate)
+    contact = {}
     if has_backlash(system):
         force = jnp.stack([backlash.mesh_force(pair, kg[:, p], excitation[:, p], delta[:, p],
                                                rate[:, p], reduced.mesh_damping[p])
                            for p, pair in enumerate(system.pairs)], axis=1)
+        contact["pair_approach"] = backlash.approach(kg, excitation, delta)
+    else:
+        force = -(kg * delta - excitation + reduced.mesh_damping * rate)
     centres = values[:, pairs + disks:].reshape(-1, pairs, 2, 2)  # (time, pair, gear, [LOA, OLOA])
     cos_beta = jnp.stack([jnp.cos(g.base_helix_angle) for g in reduced.geometries])
-    contact = {"pair_approach": backlash.approach(kg, excitation, delta)} if has_backlash(system) else {}
     return {**contact,
         "dte": delta[:, 0],
         "dte_transverse": delta[:, 0] / cos_beta[0],
