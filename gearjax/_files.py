@@ -13,6 +13,8 @@
 - ``write_or_rescue``: ``write_atomic``, and when that fails anyway (the disk filled up,
   the folder went away), the same content to a new file in the system's temporary folder;
   ``OutputError`` says where it went.
+- ``savez``: ``np.savez``'s format with fixed entry dates, so that the same arrays always give
+  the same bytes (a grid computed by any number of processes, or resumed, is the same file).
 """
 
 from __future__ import annotations
@@ -21,9 +23,12 @@ import contextlib
 import os
 import secrets
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
+
+import numpy as np
 
 from ._validation import ModelError
 
@@ -158,3 +163,13 @@ def write_or_rescue(path, write: Writer, what: str) -> None:
                           f"file {rescue!r} ({err.strerror or err}): the result is lost") from None
     raise OutputError(f"{what} {str(path)!r} could not be written ({reason}); the result was saved "
                       f"to {rescue} instead")
+
+
+def savez(f: BinaryIO, arrays: dict):
+    """``arrays`` as an ``.npz`` (``np.load`` reads it) whose bytes depend on them alone: every
+    entry dated 1980-01-01 where ``np.savez`` writes the time of writing."""
+    with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with z.open(info, "w", force_zip64=True) as out:
+                np.lib.format.write_array(out, np.asanyarray(value), allow_pickle=False)

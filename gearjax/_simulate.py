@@ -30,7 +30,7 @@ import numpy as np
 
 from . import _backlash as backlash
 from . import _harmonic as harmonic
-from ._assembly import check_memory, pair_state
+from ._assembly import check_memory, dense_memory, pair_state
 from ._dynamics import (
     COUPLINGS,
     check_supports,
@@ -425,8 +425,22 @@ def batch_size(system, run: Plan, chunk: int) -> int:
     chunked grid's identity does not depend on the machine."""
     if run.grid is None:
         return chunk
+    return min(chunk, harmonic.batch_limit(run.grid, *_harmonic_size(system, run)))
+
+
+def _harmonic_size(system, run: Plan) -> tuple[int, int]:
+    """(modes, channels) of a harmonic-balance run: the retained modes with the residual
+    vectors of the mesh and disk loads, and the channels (a mesh and the disks' angles)."""
     pairs, disks = len(system.pairs), len(system.disks)
-    return min(chunk, harmonic.batch_limit(run.grid, run.n_keep + pairs + 2 * disks, pairs + disks))
+    return run.n_keep + pairs + 2 * disks, pairs + disks
+
+
+def run_bytes(system, run: Plan) -> float:
+    """An estimate of one run's memory in a compiled batch [bytes]: its own eigen solve and
+    dynamics matrices (a grid run is a design of its own), and harmonic balance's samples and
+    Krylov basis (``_harmonic.run_bytes``)."""
+    dense = dense_memory(system.n_dof, DYNAMICS_COPIES)
+    return dense if run.grid is None else dense + harmonic.run_bytes(run.grid, *_harmonic_size(system, run))
 
 
 def _eccentric_parameters(system, names) -> frozenset[int]:
