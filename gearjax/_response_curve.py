@@ -26,7 +26,7 @@ import numpy as np
 
 from . import _backlash as backlash
 from . import _harmonic as harmonic
-from ._continuation import trace
+from ._continuation import _at_fixed, _newton_step, trace
 from ._dynamics import reduce
 from ._simulate import Settings, plan
 from ._steady import at_speed
@@ -104,6 +104,15 @@ class ResponseCurve:
     folds_rpm: np.ndarray
     harmonics: int
 
+    def at(self, rpm: float) -> list[dict]:
+        """The curve's points at exactly ``rpm`` [rpm] — those that ``response_curve(...,
+        at=...)`` solved there, one per sheet crossing that speed, and any traced point on it —
+        in the curve's order: each point's statistics, ``floquet_max`` and ``stable``."""
+        keys = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n",
+                "separation_fraction", "back_contact_fraction", "floquet_max")
+        return [{"rpm": float(self.rpm[i]), **{k: float(getattr(self, k)[i]) for k in keys},
+                 "stable": bool(self.stable[i])} for i in np.flatnonzero(self.rpm == rpm)]
+
     def branches(self) -> list[dict]:
         """The curve cut where its stability changes: each piece's ``stable`` and its points'
         ``rpm`` and ``dte_rms_m`` (neighbouring pieces share their end point)."""
@@ -130,7 +139,7 @@ class ResponseCurve:
 
 
 def response_curve(system, rpm_start: float, rpm_stop: float, *, coupling: str = "full",
-                   step: float = 0.02, max_points: int = 2000, **options) -> ResponseCurve:
+                   step: float = 0.02, max_points: int = 2000, at=(), **options) -> ResponseCurve:
     """The harmonic-balance steady state of ``system`` from ``rpm_start`` to ``rpm_stop``
     [rpm], followed round the folds of a mesh with backlash (docs/theory.md §15.5).
 
@@ -139,6 +148,13 @@ def response_curve(system, rpm_start: float, rpm_stop: float, *, coupling: str =
     keywords go to ``Settings`` (``harmonics``, ``harmonic_tol``). The harmonic count is the
     engine's rule at the lower speed unless ``harmonics`` is given. A linear mesh's curve has
     no folds; it is traced all the same.
+
+    ``at``: speeds [rpm] at which every sheet of the curve is also solved exactly: wherever
+    the traced curve crosses one of them, the point there (the corrector at that fixed speed
+    from the interpolation of the two points either side) is inserted into the curve in its
+    order, so that all coexisting steady states at that speed, stable or not, are points of
+    the curve (``ResponseCurve.at``). A crossing whose corrector fails (next to a fold) is
+    left out.
 
     Raises ``ModelError`` for bad input before anything is compiled, and
     ``_continuation.ContinuationError`` (an ``IntegrationError``) when the continuation
@@ -154,6 +170,7 @@ def response_curve(system, rpm_start: float, rpm_stop: float, *, coupling: str =
     if len(system.pairs) != 1:
         raise ModelError(f"response_curve follows a single gear pair; this system has "
                          f"{len(system.pairs)} pairs")
+    at = _check_at(at, rpm_start, rpm_stop) if np.size(at) else ()
     settings = Settings(method="harmonic", coupling=coupling, **options)
     speeds = rpm_to_rad_per_s(np.array([rpm_start, rpm_stop], float))
     run = plan(system, settings, speeds)
@@ -168,15 +185,55 @@ def response_curve(system, rpm_start: float, rpm_stop: float, *, coupling: str =
     start = _solve_channels(system, settings, run, float(speeds[0]))
     size = np.maximum(np.sqrt(np.mean(np.abs(start.reshape(-1, shape[-1])) ** 2, axis=0)), 1e-30)
     x_scale = np.broadcast_to(size * np.sqrt(start.size), shape).reshape(-1)
+    lam_scale = abs(rpm_stop - rpm_start)
     branch = trace(residual, start.reshape(-1), float(rpm_start), float(rpm_stop), x_scale=x_scale,
-                   lam_scale=abs(rpm_stop - rpm_start), step=step, max_step=max(0.1, step),
-                   max_points=max_points)
+                   lam_scale=lam_scale, step=step, max_step=max(0.1, step), max_points=max_points)
+    xs, lams = np.asarray(branch.x), np.asarray(branch.lam)
+    if len(at):
+        xs, lams = _insert_crossings(residual, xs, lams, at, np.append(x_scale, lam_scale))
     point = jax.jit(jax.vmap(functools.partial(_point, system, settings, run, shape)))
-    stats = jax.device_get(point(jnp.asarray(branch.x), jnp.asarray(branch.lam)))
+    stats = jax.device_get(point(jnp.asarray(xs), jnp.asarray(lams)))
     mu = np.asarray(stats["floquet_max"])
-    return ResponseCurve(rpm=np.asarray(branch.lam), **{k: np.asarray(v) for k, v in stats.items()},
+    return ResponseCurve(rpm=lams, **{k: np.asarray(v) for k, v in stats.items()},
                          stable=mu <= 1 + harmonic.UNSTABLE, folds_rpm=np.asarray(branch.folds),
                          harmonics=run.grid.harmonics)
+
+
+def _check_at(at, rpm_start, rpm_stop) -> np.ndarray:
+    """``response_curve``'s ``at`` speeds [rpm], each finite and inside the traced range."""
+    speeds = np.atleast_1d(np.asarray(at, float))
+    low, high = sorted((rpm_start, rpm_stop))
+    bad = speeds[~np.isfinite(speeds) | (speeds < low) | (speeds > high)]
+    if speeds.ndim != 1 or bad.size:
+        raise ModelError(f"at = {np.asarray(at).tolist()}; valid: speeds within the traced range "
+                         f"{low:g}–{high:g} rpm")
+    return speeds
+
+
+def _insert_crossings(residual, xs, lams, at, scale):
+    """The traced points (x (points, n), rpm (points,)) with, between each two consecutive
+    points on either side of a speed of ``at``, the point of the curve at that speed: the
+    continuation's corrector at fixed speed (``_continuation._at_fixed``) from the linear
+    interpolation, in the continuation's scaled variables ``scale``. A corrector that fails
+    (a crossing next to a fold, where the interpolation leaves the basin) adds nothing."""
+
+    def scaled(y):
+        return residual(y[:-1] * scale[:-1], y[-1] * scale[-1]).astype(jnp.float64)
+
+    step = jax.jit(functools.partial(_newton_step, scaled))
+    out_x, out_lam = [xs[0]], [lams[0]]
+    for k in range(1, len(lams)):
+        a, b = lams[k - 1], lams[k]
+        for speed in sorted((s for s in at if min(a, b) < s < max(a, b)), reverse=bool(b < a)):
+            theta = (speed - a) / (b - a)
+            y = np.append((1 - theta) * xs[k - 1] + theta * xs[k], speed) / scale
+            solved, _, _ = _at_fixed(step, y, speed / scale[-1], tol=1e-10, newton_steps=8)
+            if solved is not None:
+                out_x.append(solved[:-1] * scale[:-1])
+                out_lam.append(float(speed))
+        out_x.append(xs[k])
+        out_lam.append(lams[k])
+    return np.array(out_x), np.array(out_lam)
 
 
 def _solve_channels(system, settings, run, speed):
