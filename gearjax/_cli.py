@@ -365,8 +365,16 @@ def _parser() -> _Parser:
                    metavar="NAME=START:STOP:COUNT",
                    help="sweep a parameter too, COUNT values evenly spaced in the unit of its name "
                         "(repeatable: a cartesian grid; needs --output FILE.npz, resumable)")
-    p.add_argument("--chunk", type=_modes, default=16,
-                   help="speeds (with --param: design-speed runs) per compiled batch (default 16)")
+    p.add_argument("--chunk", type=_modes,
+                   help="speeds (with --param: design-speed runs on each device) per compiled batch "
+                        "(default 16; with --param: 16 on a CPU, from the memory of a GPU)")
+    p.add_argument("--devices", type=_modes, metavar="N",
+                   help="with --param: shard the grid over N of this process's devices, one chunk "
+                        "on each (default: all; docs/scale.md)")
+    p.add_argument("--distributed", action="store_true",
+                   help="with --param: join a distributed run (jax.distributed: Slurm, Open MPI, or "
+                        "JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID) whose processes "
+                        "share the grid's chunks through the --output folder (docs/scale.md)")
     p.add_argument("--output", type=_output_path, metavar="FILE.csv|FILE.npz",
                    help="write the per-speed statistics as CSV (units in the header); with --param "
                         "the grid as .npz (README: Parameter grids)")
@@ -760,7 +768,9 @@ def _sweep_grid(args, rpm) -> None:
     if len(params) < len(args.params):
         raise ModelError(f"--param given twice for one name: {[n for n, _ in args.params]}")
     result = grid_sweep(system, params, rpm, coupling=args.coupling, chunk=args.chunk,
-                        output=args.output, **_settings(args))
+                        output=args.output, devices=args.devices, **_settings(args))
+    if result.meta["process"] != 0:  # process 0 reports the grid of a distributed run
+        return
     if args.json:
         _emit({"model": args.model, **result.to_json(), "output": str(args.output)})
         return
@@ -777,9 +787,14 @@ def _sweep(args) -> None:
     rpm = np.linspace(start, stop, count)
     if args.params:
         return _sweep_grid(args, rpm)
+    for flag, given in (("--devices", args.devices is not None), ("--distributed", args.distributed)):
+        if given:
+            raise ModelError(f"{flag} is for a --param grid, whose chunks it spreads; a sweep of one "
+                             "design runs as one compiled batch on one device")
     system = _dynamic_system(args)
     # the library refuses a direction with the harmonic engine, saying why (exit 2)
-    result = sweep(system, rpm, coupling=args.coupling, chunk=args.chunk, direction=args.direction,
+    chunk = {} if args.chunk is None else {"chunk": args.chunk}  # or the sweep's own default
+    result = sweep(system, rpm, coupling=args.coupling, direction=args.direction, **chunk,
                    **_settings(args))
     _warn_contact(result)
     if args.output is not None:
@@ -975,6 +990,10 @@ def _run(argv) -> int:
         return _error(f"{err} (`{err.prog} --help` shows the usage)", 2)
     args.written, args.unwritten = [], []
     try:
+        if getattr(args, "distributed", False):  # before anything computes (jax's rule)
+            from ._distributed import initialize
+
+            initialize()
         _COMMANDS[args.command](args)
     except ModelError as err:
         # One raised from an OSError is a file that the library writes itself and could not

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import importlib.metadata
 import io
@@ -46,7 +47,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._files import write_atomic
+from . import _distributed as distributed
+from ._files import savez, write_atomic
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
 from ._simulate import (
@@ -56,6 +58,7 @@ from ._simulate import (
     check_dynamics_memory,
     failure_reason,
     harmonic_groups,
+    run_bytes,
 )
 from ._steady import steady_state
 from ._study import check_speeds
@@ -92,6 +95,13 @@ def _batch(system, names, values, speeds, settings, run, couplings):
 
 
 _batch_jit = jax.jit(_batch, static_argnums=(1, 4, 5, 6))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 4, 5, 6, 7))
+def _batch_sharded(system, names, values, speeds, settings, run, couplings, devices):
+    """``_batch`` with one chunk on each of ``devices`` (``_distributed.sharded``)."""
+    body = lambda design, v, w: _batch(design, names, v, w, settings, run, couplings)  # noqa: E731
+    return distributed.sharded(body, devices)(system, values, speeds)
 
 
 @dataclass(frozen=True)
@@ -291,10 +301,13 @@ class _Store:
     digest and the (design, speed) runs it holds) with ``chunk_NNNNNN.sha256`` (the SHA-256 of
     that file's bytes). A chunk is reused only if all of these match."""
 
-    def __init__(self, folder: Path, identity: dict, total: int):
+    def __init__(self, folder: Path, identity: dict, total: int, lead: bool = True):
+        """Open the folder for ``identity``'s sweep of ``total`` chunks: the ``lead`` process
+        (the only one, or process 0 of a distributed run) makes it this sweep's folder; the
+        other processes join the folder it made."""
         self.folder, self.digest = folder, _digest(identity)
         try:
-            self._open(identity, total)
+            self._open(identity, total) if lead else self._join(identity)
         except OSError as err:
             raise ModelError(f"{folder}: cannot keep the chunks there ({err.strerror or err}); free "
                              "space, fix its permissions or choose another output file") from None
@@ -313,6 +326,12 @@ class _Store:
         if old is None:
             manifest = {"format": FORMAT, "hash": self.digest, "chunks": total, "identity": identity}
             _write_atomic(self.folder / MANIFEST, lambda f: f.write(json.dumps(manifest).encode()))
+
+    def _join(self, identity):
+        old = _read_manifest(self.folder) if self.folder.is_dir() else None
+        if old is None or old.get("identity") != identity:
+            raise ModelError(f"{self.folder} does not hold this sweep's manifest: start every "
+                             "process of a distributed grid with the same arguments")
 
     def finished(self) -> int:
         """The number of chunk files in the folder (``load`` verifies them)."""
@@ -358,8 +377,8 @@ class _Store:
         """Write chunk ``i`` (the ``runs`` it holds): its SHA-256 first, so that a chunk file on
         disk always has its record; a kill in between leaves a record without a file."""
         buffer = io.BytesIO()
-        np.savez(buffer, **stats, **{"chunk/index": np.array(i), "chunk/digest": np.array(self.digest),
-                                     "chunk/runs": runs})
+        savez(buffer, {**stats, "chunk/index": np.array(i), "chunk/digest": np.array(self.digest),
+                       "chunk/runs": runs})
         data = buffer.getvalue()
         digest = hashlib.sha256(data).hexdigest()
         try:
@@ -411,7 +430,7 @@ class GridResult:
 
     def save(self, path):
         """Write the ``.npz`` file (atomically)."""
-        _write_atomic(Path(path), lambda f: np.savez(f, **self.arrays()))
+        _write_atomic(Path(path), lambda f: savez(f, self.arrays()))
 
     def summary(self) -> list[str]:
         """Readable lines: the axes and where the DTE RMS is smallest and largest."""
@@ -490,15 +509,41 @@ def _assemble(grid, rpm, coupling, flat: dict) -> tuple[dict, np.ndarray]:
     return stats, status.reshape(shape).astype(np.int64)
 
 
-def _run_chunk(group, part, chunk, grid, speeds, settings, couplings) -> dict:
-    """Statistics of the (design, speed) runs ``part`` of a group, padded to ``chunk`` runs."""
-    padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
+def _run_chunks(group, parts, size, grid, speeds, settings, couplings, devices) -> list[dict]:
+    """Statistics of the chunks ``parts`` ((design, speed) runs of ``group``, at most ``size``
+    each), one on each of ``devices``: each padded to ``size`` runs so that a group has one
+    compiled shape on any device count, and idle devices repeating the last chunk."""
+    filled = parts + [parts[-1]] * (len(devices) - len(parts))
+    padded = np.concatenate([np.concatenate([p, np.repeat(p[-1:], size - len(p), axis=0)])
+                             for p in filled])
     cont_index = [i for i, a in enumerate(grid) if not a.discrete]
-    values = _design_values(grid, cont_index, padded[:, 0])
     names = tuple(grid[i].name for i in cont_index)
-    out = jax.device_get(_batch_jit(group.system, names, jnp.asarray(values),
-                                    jnp.asarray(speeds[padded[:, 1]]), settings, group.run, couplings))
-    return {k: np.asarray(v)[: len(part)] for k, v in out.items()}
+    args = (group.system, names, jnp.asarray(_design_values(grid, cont_index, padded[:, 0])),
+            jnp.asarray(speeds[padded[:, 1]]), settings, group.run, couplings)
+    out = jax.device_get(_batch_jit(*args) if len(devices) == 1 else
+                         _batch_sharded(*args, tuple(devices)))
+    return [{k: np.asarray(v)[j * size: j * size + len(p)] for k, v in out.items()}
+            for j, p in enumerate(parts)]
+
+
+def _steps(indices, parts, devices: int) -> list[list[int]]:
+    """Chunk ``indices`` in steps of at most ``devices`` chunks of one group (one compiled
+    shape)."""
+    steps = []
+    for i in indices:
+        if steps and len(steps[-1]) < devices and parts[steps[-1][0]][0] is parts[i][0]:
+            steps[-1].append(i)
+        else:
+            steps.append([i])
+    return steps
+
+
+def _recorded_chunk(folder: Path) -> int | None:
+    """The chunk size of the sweep whose chunks ``folder`` holds (None: no such sweep)."""
+    manifest = _read_manifest(folder) if folder.is_dir() else None
+    identity = manifest.get("identity") if manifest else None
+    chunk = identity.get("chunk") if isinstance(identity, dict) else None
+    return chunk if isinstance(chunk, int) and chunk >= 1 else None
 
 
 def _unflatten(pairs, pieces, n_rpm) -> dict:
@@ -521,23 +566,31 @@ def _failures(grid, rpm, status, output) -> str:
     return f"at {shown} ({len(bad)} of {status.size} runs{where}): {failure_reason(status)}"
 
 
-def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, output=None,
-               progress: bool | None = None, allow_failures: bool = False, **options) -> GridResult:
-    """Steady-state statistics over a cartesian parameter grid × speeds, batched and chunked.
+def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None = None,
+               output=None, devices: int | None = None, progress: bool | None = None,
+               allow_failures: bool = False, **options) -> GridResult:
+    """Steady-state statistics over a cartesian parameter grid × speeds, batched and chunked,
+    over every local device and, in a distributed run, over every process (docs/scale.md).
 
     **Arguments**
     - ``system``: a ``System``; ``params``: ``{name: values}`` (the ``--set`` names, values in
       the unit of each name), an ordered cartesian grid; ``rpm``: input-shaft speeds [rpm] > 0.
     - ``coupling``: "full", "simplified" or "both" (both models and Γ, Eq. 31).
-    - ``chunk``: (design, speed) runs per compiled batch; the last chunk is padded, so every
-      chunk of a group has one compiled shape.
+    - ``chunk``: (design, speed) runs per compiled batch on one device; the last chunk of a
+      group is padded, so every chunk of a group has one compiled shape. None: the chunk of
+      the grid being resumed from ``output``'s folder, else one that fits the device
+      (``_distributed.chunk_for``: 16 on a CPU, from the memory of an accelerator).
     - ``output``: a ``.npz`` path: write the result there, and each finished chunk to the folder
       ``<output>.chunks/`` as it goes (atomically, ``_Store``), with a manifest holding
       ``_identity`` (model, grid, settings, versions). A run with the same arguments resumes
       from the chunks that verify as its own and computes the others; one with other arguments
       starts afresh. The folder is removed once the result is written, and kept when that
       fails (``ModelError`` naming both: a rerun writes the file without computing). Both
-      places are checked before anything is computed.
+      places are checked before anything is computed. The file's bytes depend on the result
+      alone (``_files.savez``). Required in a distributed run, whose processes share their
+      chunks through that folder.
+    - ``devices``: how many of this process's devices to use (default: all), one chunk on each
+      at a time; the result is the same to the last bit on any count.
     - ``progress``: a progress bar on stderr (default: on a terminal, with more than one chunk).
     - ``allow_failures``: return failed points as NaN (``status`` ≠ 0) instead of raising
       ``IntegrationError`` (which is raised after ``output`` is written).
@@ -552,12 +605,24 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
     retained modes and steps of them: a mode that crosses the cut-off only inside the ranges
     is not detected. With ``method="harmonic"`` a group's speeds are split further by the
     harmonic count each needs (``_harmonic.harmonic_count``, from the group's nominal design).
+
+    **Several processes** (``jax.distributed.initialize`` before the call, each process with
+    the same arguments): process 0 opens the chunk folder and says which chunks are missing;
+    each process computes every process-count-th of them (``_distributed.share``) on its
+    devices; once all are written, every process assembles the result from the folder and
+    returns it, and process 0 writes ``output``.
     """
     rpm = check_speeds(rpm)
     if coupling not in ("full", "simplified", "both"):
         raise ModelError(f"coupling = {coupling!r}; valid values: full, simplified, both")
-    if not isinstance(chunk, int) or chunk < 1:
-        raise ModelError(f"chunk = {chunk!r}; valid range: integer >= 1")
+    if chunk is not None and (not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1):
+        raise ModelError(f"chunk = {chunk!r}; valid range: integer >= 1 (or None: automatic)")
+    local = distributed.local_devices(devices)
+    index, count = distributed.process()
+    lead = index == 0
+    if count > 1 and output is None:
+        raise ModelError(f"a grid on {count} processes needs output (--output FILE.npz): the "
+                         "processes share their chunks through its folder")
     grid = axes(system, params)
     total = int(np.prod([len(a.values) for a in grid])) * len(rpm)
     if total > MAX_RUNS:
@@ -569,6 +634,10 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
         _check_destinations(output, folder)
     speeds = rpm_to_rad_per_s(rpm)
     groups = _groups(system, grid, speeds, settings)
+    if chunk is None:
+        chunk = (_recorded_chunk(folder) if output is not None else None) or min(
+            distributed.chunk_for(local[0], run_bytes(g.system, g.run)) for g in groups)
+        chunk = int(distributed.from_lead([chunk])[0])  # process 0's folder and device decide
     chunk = min(chunk, max(len(g.pairs) for g in groups))
     check_dynamics_memory(system, runs=chunk, designs=chunk)  # each run its own eigen solve
     # each group compiles its own shape: a small one is not padded up to the chunk
@@ -577,31 +646,52 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int = 16, 
              for start in range(0, len(group.pairs), size)]
     pieces, store = [None] * len(parts), None
     if output is not None:
-        store = _Store(folder, _identity(system, grid, rpm, coupling, settings, chunk), len(parts))
-        pieces = [store.load(i, part) for i, (_, part, _) in enumerate(parts)]
-    reused = sum(p is not None for p in pieces)
-    if store is not None and store.finished():
+        identity = _identity(system, grid, rpm, coupling, settings, chunk)
+        if lead:
+            store = _Store(folder, identity, len(parts))
+            pieces = [store.load(i, part) for i, (_, part, _) in enumerate(parts)]
+        distributed.barrier("grid-open")  # the manifest is written before the others read it
+        if not lead:
+            store = _Store(folder, identity, len(parts), lead=False)
+    todo = np.flatnonzero(distributed.from_lead([p is None for p in pieces]))
+    reused = len(parts) - len(todo)
+    if lead and store is not None and store.finished():
         _say(f"resuming {output}: reusing {reused} of {len(parts)} finished chunks in {folder}")
+    mine = distributed.share(todo, index, count)
+    share = sum(len(parts[i][1]) for i in mine)
     if progress is None:
-        progress = sys.stderr.isatty() and total > chunk
-    done = 0
-    for i, (group, part, size) in enumerate(parts):
-        if pieces[i] is None:
-            pieces[i] = _run_chunk(group, part, size, grid, speeds, settings, _couplings(coupling))
+        progress = sys.stderr.isatty() and share > chunk
+    done, couplings = 0, _couplings(coupling)
+    for step in _steps(mine, parts, len(local)):
+        group, _, size = parts[step[0]]
+        results = _run_chunks(group, [parts[i][1] for i in step], size, grid, speeds, settings,
+                              couplings, local)
+        for i, result in zip(step, results):
+            pieces[i] = result
             if store is not None:
-                store.save(i, pieces[i], part)
-        done += len(part)
-        progress_bar(done, total, progress, "runs")
+                store.save(i, result, parts[i][1])
+            done += len(parts[i][1])
+        progress_bar(done, share, progress, "runs")
+    if count > 1:  # the other processes' chunks, from the folder
+        distributed.barrier("grid-computed")
+        for i, (_, part, _) in enumerate(parts):
+            if pieces[i] is None:
+                pieces[i] = store.load(i, part)
+            if pieces[i] is None:
+                raise ModelError(f"{store.path(i)} is missing although its process finished: run "
+                                 "the same sweep again to compute it")
     flat = _unflatten(np.concatenate([part for _, part, _ in parts]), pieces, len(rpm))
     stats, status = _assemble(grid, rpm, coupling, flat)
     meta = {"groups": len(groups), "modes": [g.run.n_keep for g in groups],
             "max_steps": [g.run.max_steps for g in groups], "chunks": len(parts),
-            "reused_chunks": reused}
+            "reused_chunks": reused, "chunk": chunk, "devices": len(local), "process": index,
+            "processes": count}
     if settings.method == "harmonic":
         meta["harmonics"] = [g.run.grid.harmonics for g in groups]
     result = GridResult(tuple(a.name for a in grid), tuple(a.values for a in grid), rpm, coupling,
                         stats, status, meta, settings.method)
-    if output is not None:
+    distributed.barrier("grid-assembled")  # every process has read the chunks it needs
+    if output is not None and lead:
         try:
             result.save(output)
         except OSError as err:

@@ -299,7 +299,9 @@ class GearPair(eqx.Module):
     mounting_angle: Scalar = eqx.field(converter=_f, default=0.0)
     mesh_stiffness: Scalar = eqx.field(converter=_f, default=0.0)
     stiffness_per_length: Scalar = eqx.field(converter=_f, default=0.0)
-    profile_errors: tuple = (HarmonicProfile(), HarmonicProfile())
+    # made per pair, not at import: an array made at import would start JAX's backend before
+    # a distributed run could join (jax.distributed.initialize must come first)
+    profile_errors: tuple = eqx.field(default_factory=lambda: (HarmonicProfile(), HarmonicProfile()))
     misalignment: Float[Array, 4] = eqx.field(converter=_f, default=(0.0,) * 4)
     backlash: Scalar = eqx.field(converter=_f, default=0.0)
     contact_smoothing: Scalar = eqx.field(converter=_f, default=1e-8)
@@ -454,7 +456,7 @@ class System(eqx.Module):
     pairs: tuple[GearPair, ...]
     speed: Scalar = eqx.field(converter=_f, default=0.0)
     torque: Scalar = eqx.field(converter=_f, default=0.0)
-    damping: Damping = Damping()
+    damping: Damping = eqx.field(default_factory=Damping)  # not at import: see GearPair
     rotation: int = eqx.field(static=True, default=1)
     input_shaft: int = eqx.field(static=True, default=0)
     input_gear: int | None = eqx.field(static=True, default=None)
