@@ -895,13 +895,43 @@ def floquet_max(reduced, g: Grid, problem: Problem | None = None, x=None):
 
 def _contact_floquet_max(problem: Problem, x):
     """``floquet_max`` of the solution x of a system with backlash."""
+    return jnp.max(jnp.abs(contact_multipliers(problem, x)))
+
+
+FOLD = 0.05
+"""A steady state of a mesh with backlash is at a fold (turning point) of its response curve
+when a real Floquet multiplier lies within 0.05 of +1 (``fold_margin``; docs/theory.md §15.5):
+at the harmonic-balance fold the multiplier of the variational equations along the
+band-limited solution is 1 only to the truncation (1.02 at the fold of the mesh oscillator with
+16 harmonics, 0.989 at 1e-4 of the speed before it)."""
+
+REAL = 1e-8
+"""A Floquet multiplier is real when its imaginary part is below 1e-8 (round-off leaves ~1e-15;
+a lightly damped mode whose frequency is a multiple of the mesh frequency has a complex pair
+e^{(−ζ ± i) ω Tm} that passes close to +1 without being real)."""
+
+
+def fold_margin(multipliers):
+    """|μ − 1| of the real Floquet multiplier nearest +1 among ``multipliers`` (inf where none
+    is real): the distance of a periodic steady state from a fold (saddle-node) of its
+    response curve, where a real multiplier crosses +1 and the harmonic-balance Jacobian is
+    singular (docs/theory.md §15.5). Complex multipliers are left out, whatever their modulus:
+    an undamped mode that no load reaches has |μ| = 1 and crosses +1 only as a pair."""
+    real = jnp.abs(jnp.imag(multipliers)) <= REAL
+    return jnp.min(jnp.where(real, jnp.abs(multipliers - 1.0), jnp.inf))
+
+
+def contact_multipliers(problem: Problem, x):
+    """The Floquet multipliers (pairs with backlash × 2n,) of the variational equations of the
+    solution x of a system with backlash over one mesh period (``floquet_max``: each such
+    pair's monodromy, the contact linearised along the solution)."""
     r, g = problem.reduced, problem.g
     n = r.frequencies.shape[0]
     left, s, right = problem.modes
     steps = max(FLOQUET_STEPS, g.mesh_samples)
     phases = 2 * np.pi * (np.arange(steps) + 0.5) / steps
     q = problem.coefficients(x)
-    largest = []
+    multipliers = []
     for p, pair in enumerate(r.system.pairs):
         if pair.contact == "linear":
             continue
@@ -934,8 +964,8 @@ def _contact_floquet_max(problem: Problem, x):
 
         monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n, dtype=complex),
                                     (stiffness - r.mean_kg[p], damping - r.mesh_damping[p]))
-        largest.append(jnp.max(jnp.abs(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy)))))
-    return jnp.max(jnp.stack(largest))
+        multipliers.append(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy)))
+    return jnp.concatenate(multipliers)
 
 
 def tail_energy(problem: Problem, x):

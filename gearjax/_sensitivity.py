@@ -21,6 +21,12 @@ the hunting period), rejected here; (3) a response near the solver's tolerance: 
 adaptive step sequence is frozen in the gradient but moves under finite differences,
 so FD comparisons need tolerances well below the sensitivity being checked
 (``rtol=1e-8`` resolves relative sensitivities of 1e-4 on ``yu2017``).
+
+**Folds.** A mesh with backlash has no derivative at a fold (turning point) of its response
+curve: there the harmonic-balance Jacobian that the implicit gradient solves with is singular.
+The harmonic engine's steady state reports how near a fold it is (``fold_margin``, a real
+Floquet multiplier's distance from +1) and the study fails such a speed with status
+``_simulate.AT_FOLD`` (docs/theory.md §15.5) rather than return a number.
 """
 
 from __future__ import annotations
@@ -86,7 +92,9 @@ def sensitivity(system, names, rpm=None, *, response: str = "dte_rms", reduce: s
       gradient of one stage's response with respect to any stage's parameters.
     - ``coupling`` and further keywords go to ``Settings``.
 
-    Raises ``IntegrationError`` if the solve fails.
+    Raises ``IntegrationError`` if the solve fails, or, for a mesh with backlash by harmonic
+    balance, at a fold of its response curve, where the response is not differentiable
+    (``_simulate.at_fold``).
     """
     subject = study(system, names, rpm, response=response, reduce=reduce, coupling=coupling, pair=pair,
                     **options)

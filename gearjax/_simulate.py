@@ -119,6 +119,23 @@ NON_FINITE = 99  # status of a run whose state became NaN or infinite
 UNCONVERGED = 98  # harmonic balance: the Newton residual stayed above harmonic_tol
 UNSTABLE = 97  # harmonic balance: a Floquet multiplier outside the unit circle
 NO_ANGLE = 96  # harmonic balance of a train: an eccentric disk on a shaft without a torus angle
+AT_FOLD = 95  # a gradient of a mesh with backlash at a fold of its response curve (``at_fold``)
+
+
+def at_fold(stats):
+    """The solver status of steady-state ``stats`` for a gradient: ``AT_FOLD`` where a mesh
+    with backlash solved by harmonic balance sits at a fold (turning point) of its response
+    curve — its ``fold_margin``, the distance of the real Floquet multiplier nearest +1 from
+    +1, within ``_harmonic.FOLD`` (docs/theory.md §15.5) — and the run did not fail otherwise
+    or failed only as unstable (next to a fold a real multiplier just above 1: the fold is
+    the reason); else the status itself. There the harmonic-balance Jacobian is singular and
+    the implicit gradient (``_harmonic._root``) meaningless. The value itself is a steady state
+    (stable on one side of the fold), so ``simulate`` and ``sweep`` keep their status."""
+    status = stats["status"]
+    if "fold_margin" not in stats:
+        return status
+    near = (stats["fold_margin"] <= harmonic.FOLD) & ((status == 0) | (status == UNSTABLE))
+    return jnp.where(near, AT_FOLD, status)
 
 
 def _driving_speed(system):
@@ -273,7 +290,12 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
         rms = harmonic.sampled_rms(problem, centres, per_mesh).reshape(pairs, 2, 2)
         out["loa_rms_m"], out["oloa_rms_m"] = rms[0, :, 0], rms[0, :, 1]
     out["time"] = ts - start
-    mu = harmonic.floquet_max(reduced, grid, problem, x)
+    if has_backlash(system):  # its multipliers once, for |μ|max and the distance from a fold
+        multipliers = harmonic.contact_multipliers(problem, x)
+        mu = jnp.max(jnp.abs(multipliers))
+        out["fold_margin"] = harmonic.fold_margin(multipliers)
+    else:
+        mu = harmonic.floquet_max(reduced, grid, problem, x)
     finite = jnp.all(jnp.isfinite(x)) & jnp.isfinite(residual)
     # planned without a shaft's angle (its disks had no eccentricity then): no garbage instead
     still = jnp.asarray([system.disks[d].eccentricity != 0 for d in grid.still] or [False])
@@ -545,11 +567,17 @@ def failure_reason(codes) -> str:
                        "run was planned, so the harmonic balance has no angle for it to turn with; "
                        "plan the run with that eccentricity nonzero (a grid or study over it: "
                        "include a nonzero value) or use method='time'")
+    if AT_FOLD in codes:
+        reasons.append(f"the steady state is at a fold (turning point) of the response curve of a "
+                       f"mesh with backlash (a real Floquet multiplier within {harmonic.FOLD:g} of "
+                       "+1), where the branch turns back and a jump starts: not differentiable "
+                       "there (the gradient is singular); take a speed off the fold (gearjax "
+                       "response-curve reports the folds) or a design whose fold lies elsewhere")
     if UNCONVERGED in codes:
         reasons.append("harmonic balance did not converge (the Newton residual stayed above "
                        "harmonic_tol); try more harmonics, a looser harmonic_tol or "
                        "method='time'")
-    time_codes = [c for c in codes if c not in (UNSTABLE, UNCONVERGED, NO_ANGLE)]
+    time_codes = [c for c in codes if c not in (UNSTABLE, UNCONVERGED, NO_ANGLE, AT_FOLD)]
     if time_codes:
         reasons.append(f"time integration failed: diffrax result codes {time_codes} (max_steps "
                        "reached, step size collapsed or non-finite state); try a larger "

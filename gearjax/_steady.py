@@ -54,7 +54,8 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
     return {**stats, **torus_summary(out["torus"])} if "torus" in out else stats
 
 
-HARMONIC = ("harmonics", "residual", "floquet_max", "tail_energy")
+HARMONIC = ("harmonics", "residual", "floquet_max", "tail_energy", "fold_margin")
+"""The harmonic engine's measures; ``fold_margin`` a mesh with backlash's only."""
 
 
 def at_speed(system: System, speed: Float[ArrayLike, ""]) -> System:

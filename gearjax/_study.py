@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._overrides import apply_overrides, parameter
-from ._simulate import Plan, Settings, pair_names, plan
+from ._simulate import Plan, Settings, at_fold, pair_names, plan
 from ._steady import steady_state
 from ._units import rad_per_s_to_rpm, rpm_to_rad_per_s
 from ._validation import ModelError
@@ -151,12 +151,13 @@ class Study:
         system = self.design(values)
         full = self._stats(system, "full" if both else self.settings.coupling)
         value = pair_statistic(full, key, self.pair) if gear is None else full[key][:, gear]
-        status = full["status"]
+        # a gradient at a fold of a mesh with backlash is singular: a failure of its own
+        status = at_fold(full)
         if both:
             simple = self._stats(system, "simplified")
             reference = simple[key][:, gear]
             value = (value - reference) / value
-            status = jnp.maximum(status, simple["status"])
+            status = jnp.maximum(status, at_fold(simple))
         return value, status
 
     def __call__(self, values):

@@ -15,6 +15,7 @@ from systems import MESH_OSCILLATOR, line_inertia, mesh_oscillator
 
 import gearjax as gj
 from gearjax import _backlash as backlash
+from gearjax import _harmonic as harmonic
 
 RB = 0.045 * np.cos(np.radians(20.0))  # the oscillator's base radius [m]
 TORQUE = 10.0
@@ -106,12 +107,17 @@ def test_time_engine_sweeps_find_both_branches_of_the_loop(jumps):
         assert after > 1.2 * before if direction == "up" else after < before / 1.2, (direction, rms)
 
 
-def test_harmonic_response_curve_folds_and_stability(jumps):
+@pytest.fixture(scope="module")
+def curve():
+    """The harmonic engine's response curve of the loop, 16 harmonics."""
+    return gj.response_curve(loop_system(), 0.9 * RPM_N, 1.05 * RPM_N, harmonics=16)
+
+
+def test_harmonic_response_curve_folds_and_stability(jumps, curve):
     """The harmonic engine's response curve: its two outer folds within 1 % of the reference's
     jump speeds, unstable points only between them, and its points outside them on the
     reference's (5 %: next to the folds the 0.1 % lower mesh mode moves the RMS most). (16
     harmonics add small spurious folds on the unstable sheet: docs/theory.md §15.5.)"""
-    curve = gj.response_curve(loop_system(), 0.9 * RPM_N, 1.05 * RPM_N, harmonics=16)
     folds = np.sort(curve.folds_rpm)
     assert folds[0] == pytest.approx(jumps["down"], rel=1e-2)
     assert folds[-1] == pytest.approx(jumps["up"], rel=1e-2)
@@ -145,12 +151,56 @@ def test_gradient_through_the_contact_law():
     x0 = (TORQUE, ERROR)
     stats = gj.steady_state(system, settings, run, speed)
     assert int(stats["status"]) == 0 and float(stats["separation_fraction"]) > 0.1
+    # an ordinary point: no real Floquet multiplier at all (the fold test's measure is inf)
+    assert float(stats["fold_margin"]) > harmonic.FOLD
     grad = jax.grad(rms, argnums=(0, 1))(*x0)
     for k in range(2):
         h = 1e-4 * x0[k]
         up, down = list(x0), list(x0)
         up[k], down[k] = x0[k] + h, x0[k] - h
         assert float(grad[k]) == pytest.approx(float((rms(*up) - rms(*down)) / (2 * h)), rel=1e-5), k
+
+
+def test_fold_margin_measures_real_multipliers_only():
+    """|μ − 1| of the real multiplier nearest +1; a complex pair near +1 (an undamped mode at a
+    multiple of the mesh frequency) is no fold; none real: inf."""
+    pair = np.exp(np.array([1e-3j, -1e-3j]))
+    assert float(harmonic.fold_margin(jnp.asarray([*pair, 0.5, 1.02, -0.999]))) == pytest.approx(0.02)
+    assert float(harmonic.fold_margin(jnp.asarray([*pair, 0.3 + 0.1j]))) == np.inf
+
+
+def test_sensitivity_at_a_fold_is_refused(curve):
+    """At the up-sweep's fold of the harmonic curve (the end of the lower branch, which the
+    harmonic engine reaches from the linear mesh's state) the steady state's real multiplier is
+    within ``_harmonic.FOLD`` of +1 (measured 0.021; 0.011 at 1e-4 of the speed before it, and
+    no real multiplier at all at 0.96 of ``RPM_N``): the gradient is refused, naming the fold.
+    At the down-sweep's fold the engine's steady state is the lower branch, an ordinary point."""
+    fold = float(np.max(curve.folds_rpm))
+    with pytest.raises(gj.IntegrationError, match=r"at a fold \(turning point\) of the response curve"):
+        gj.sensitivity(loop_system(), ["system.torque_nm", "pair.profile_error_um"], rpm=fold, harmonics=16)
+
+
+def test_cli_sensitivity_at_a_fold_exits_3_naming_it(monkeypatch, tmp_path):
+    """The command line's wiring of that failure (the library call stood in for: the real one
+    is ``test_sensitivity_at_a_fold_is_refused``): exit 3 and the reason on stderr."""
+    import contextlib
+    import io
+
+    import gearjax._sensitivity as sensitivity_module
+    from gearjax._cli import main
+    from gearjax._simulate import AT_FOLD, failure_reason
+
+    def at_the_fold(*args, **kw):
+        raise gj.IntegrationError(f"the dte_rms response (run index [0]): {failure_reason([AT_FOLD])}")
+
+    monkeypatch.setattr(sensitivity_module, "sensitivity", at_the_fold)
+    path = tmp_path / "loop.toml"
+    path.write_text(gj.model_to_toml(loop_system()), encoding="utf-8")
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["sensitivity", str(path), "--params", "system.torque_nm", "--rpm", "330"])
+    assert code == 3
+    assert err.getvalue().startswith("gearjax: error: ") and "at a fold (turning point)" in err.getvalue()
 
 
 @pytest.mark.parametrize("change, message", [
