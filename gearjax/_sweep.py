@@ -43,6 +43,14 @@ first pair's also sit under the plain keys."""
 PER_PAIR = "pair_"
 """The prefix of the per-pair arrays of the statistics; JSON regroups them under "pairs"."""
 
+CONTACT_COLUMNS = {"separation_fraction": ("separation", "fraction"),
+                   "back_contact_fraction": ("back_contact", "fraction"),
+                   "impacts_per_revolution": ("impacts", "per_revolution")}
+"""A pair with backlash's CSV columns (``_simulate.CONTACT``), each as (quantity, unit): plain
+numbers, the fractions of the period apart and on the back flanks and the impacts per
+revolution of the first pair's driving gear; a train's pair ``name`` as
+``<quantity>_<name>_<unit>``, as its other columns."""
+
 
 def column_names(names) -> list[str]:
     """``names`` as CSV header stems: every character but letters, digits, ``_``, ``.`` and
@@ -225,6 +233,7 @@ class SweepResult:
         columns = {"rpm": self.rpm}
         for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n", "tension_fraction"):
             columns[key] = out[key]
+        columns.update(self.contact_columns())
         for key in SOLVER:
             if key in out:
                 columns[key] = out[key]
@@ -237,17 +246,36 @@ class SweepResult:
             columns.update(self.pair_columns())
         return columns
 
+    def contact_columns(self) -> dict:
+        """The first pair's ``CONTACT_COLUMNS`` where it has backlash (``separation_fraction``,
+        ``back_contact_fraction``, ``impacts_per_revolution``), else none."""
+        return {key: values[:, 0] for key, values in self._contact().items()
+                if np.all(np.isfinite(values[:, 0]))}
+
+    def _contact(self) -> dict:
+        """``CONTACT_COLUMNS``' per-pair arrays (speeds, pairs), NaN for a linear pair
+        (``_simulate.contact_outputs``); {} when no pair has backlash."""
+        return {key: np.asarray(self.stats[PER_PAIR + key], float).reshape(len(self.rpm), -1)
+                for key in CONTACT_COLUMNS if PER_PAIR + key in self.stats}
+
     def pair_columns(self) -> dict:
         """Per pair of a train, a CSV column per statistic: ``dte_rms_<name>_m``,
         ``dte_pp_<name>_m``, ``mesh_force_rms_<name>_n``, ``mesh_force_mean_<name>_n`` and
-        ``mesh_frequency_<name>_hz`` (names as ``column_names`` makes them)."""
+        ``mesh_frequency_<name>_hz`` (names as ``column_names`` makes them), and for a pair with
+        backlash ``separation_<name>_fraction``, ``back_contact_<name>_fraction`` and
+        ``impacts_<name>_per_revolution`` (``CONTACT_COLUMNS``)."""
         columns = {}
+        contact = self._contact()
         for p, stem in enumerate(column_names(self.pair_names)):
             for key in PAIR_STATISTICS:
                 quantity, unit = key.rsplit("_", 1)
                 columns[f"{quantity}_{stem}_{unit}"] = np.asarray(self.stats[PER_PAIR + key])[:, p]
             if self.mesh_frequency_hz is not None:
                 columns[f"mesh_frequency_{stem}_hz"] = np.asarray(self.mesh_frequency_hz)[:, p]
+            for key, values in contact.items():
+                if np.all(np.isfinite(values[:, p])):  # a linear pair's are NaN: no columns
+                    quantity, unit = CONTACT_COLUMNS[key]
+                    columns[f"{quantity}_{stem}_{unit}"] = values[:, p]
         return columns
 
     def to_csv(self, path):

@@ -270,16 +270,26 @@ def test_sweep_direction_is_not_for_a_grid(model, tmp_path):
     assert code == 2 and "--direction down" in err and "--param" in err
 
 
-def test_sweep_direction_follows_a_branch(model, traced):
+@pytest.fixture(scope="module")
+def directed(model, tmp_path_factory):
+    """The time engine's up- and down-sweeps at 280 and 310 rpm with --json and --output: per
+    direction its JSON and its CSV file."""
+    folder = tmp_path_factory.mktemp("sweeps")
+    runs = {}
+    for direction in ("up", "down"):
+        csv = folder / f"{direction}.csv"
+        code, out, err = run("sweep", model, "--rpm", "280:310:2", "--method", "time", *SMOOTHING,
+                             "--json", "--direction", direction, "--output", str(csv))
+        assert code == 0, err
+        runs[direction] = {"data": json.loads(out), "csv": csv}
+    return runs
+
+
+def test_sweep_direction_follows_a_branch(directed, traced):
     """Inside the loop (280 rpm) the down-sweep stays on the upper sheet that it started on
     above the loop (310 rpm), the up-sweep on the lower one; above the loop they agree. The
     time engine's steady states match the harmonic-balance curve's stable points to 1 %."""
-    speeds = ("--rpm", "280:310:2", "--method", "time", *SMOOTHING, "--json")
-    runs = {}
-    for direction in ("up", "down"):
-        code, out, err = run("sweep", model, *speeds, "--direction", direction)
-        assert code == 0, err
-        runs[direction] = json.loads(out)
+    runs = {direction: entry["data"] for direction, entry in directed.items()}
     up, down = (np.asarray(runs[d]["dte_rms_m"]) for d in ("up", "down"))
     assert up[1] == pytest.approx(down[1], rel=1e-3)
     assert down[0] > 2 * up[0]
@@ -298,3 +308,69 @@ def test_sweep_direction_follows_a_branch(model, traced):
     # on the upper sheet the teeth part and meet once per mesh period: 30 impacts a revolution
     assert runs["down"]["impacts_per_revolution"][0] == pytest.approx(30.0)
     assert runs["up"]["impacts_per_revolution"][0] == 0.0
+
+
+# ------------------------------------------------------------------------ sweep --output
+
+SWEEP_HEADER = ("rpm,dte_rms_m,dte_pp_m,mesh_force_rms_n,mesh_force_min_n,tension_fraction,"
+                "separation_fraction,back_contact_fraction,impacts_per_revolution,loa_rms_driving_m,"
+                "loa_rms_driven_m,oloa_rms_driving_m,oloa_rms_driven_m")
+
+
+def test_sweep_csv_has_the_contact_columns(directed):
+    """A pair with backlash: its fractions of the period apart and on the back flanks and its
+    impacts per revolution, one row per speed, as in the JSON."""
+    for direction, entry in directed.items():
+        lines = entry["csv"].read_text(encoding="utf-8").splitlines()
+        assert lines[0] == SWEEP_HEADER, direction
+        table = np.loadtxt(entry["csv"], delimiter=",", skiprows=1)
+        names = SWEEP_HEADER.split(",")
+        for key in ("rpm", "dte_rms_m", "separation_fraction", "back_contact_fraction",
+                    "impacts_per_revolution"):
+            np.testing.assert_allclose(table[:, names.index(key)], entry["data"][key], rtol=1e-9,
+                                       err_msg=f"{direction} {key}")
+    # the down-sweep's upper sheet at 280 rpm separates, 30 impacts a revolution
+    down = np.loadtxt(directed["down"]["csv"], delimiter=",", skiprows=1)
+    assert down[0, names.index("separation_fraction")] > 0.3
+    assert down[0, names.index("impacts_per_revolution")] == pytest.approx(30.0)
+
+
+def _sweep_result(contact, names=("pair",)):
+    """A two-speed ``SweepResult`` of pairs ``names`` by hand; ``contact`` per pair: True for a
+    pair with backlash (its contact statistics), False for a linear one (NaN, as
+    ``_simulate.contact_outputs`` gives), None for a system without backlash (no keys)."""
+    from gearjax._simulate import CONTACT
+    from gearjax._sweep import SweepResult
+
+    speeds, pairs = 2, len(names)
+    stats = {key: np.full(speeds, 1.0) for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n",
+                                                   "mesh_force_min_n", "tension_fraction")}
+    stats.update(loa_rms_m=np.ones((speeds, 2)), oloa_rms_m=np.ones((speeds, 2)))
+    for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n"):
+        stats["pair_" + key] = np.ones((speeds, pairs))
+    if contact is not None:
+        for k, key in enumerate(CONTACT):
+            per_pair = np.where(np.array(contact), 0.1 * (k + 1), np.nan) * np.ones((speeds, 1))
+            stats["pair_" + key], stats[key] = per_pair, per_pair[:, 0]
+    return SweepResult(rpm=np.array([100.0, 200.0]), coupling="full", stats=stats, pair_names=names,
+                       mesh_frequency_hz=np.ones((speeds, pairs)))
+
+
+def test_sweep_csv_of_linear_pairs_has_no_contact_columns():
+    plain = list(_sweep_result(None).csv_columns())
+    assert plain == SWEEP_HEADER.replace("separation_fraction,back_contact_fraction,"
+                                         "impacts_per_revolution,", "").split(",")
+
+
+def test_sweep_csv_of_a_train_names_each_backlash_pairs_columns():
+    """A train whose second pair has backlash: its contact columns named as its other per-pair
+    columns (``<quantity>_<name>_<unit>``), none for the linear first pair, no plain ones (they
+    would be the first pair's)."""
+    columns = _sweep_result([False, True], names=("stage 1", "stage2")).csv_columns()
+    contact = [c for c in columns if "separation" in c or "contact" in c or "impacts" in c]
+    assert contact == ["separation_stage2_fraction", "back_contact_stage2_fraction",
+                       "impacts_stage2_per_revolution"]
+    np.testing.assert_allclose(columns["impacts_stage2_per_revolution"], [0.3, 0.3], rtol=1e-15)
+    assert "dte_rms_stage_1_m" in columns and "mesh_frequency_stage2_hz" in columns
+    both = _sweep_result([True, True], names=("a", "b")).csv_columns()
+    assert {"separation_fraction", "separation_a_fraction", "separation_b_fraction"} <= set(both)
