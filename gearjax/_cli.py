@@ -672,6 +672,17 @@ def _warn_contact(result) -> None:
         sys.stderr.write(f"gearjax: {warning}\n")
 
 
+def _rest_note(system) -> dict:
+    """Say on stderr, and as ``"note"`` in JSON, when the steady state is trivially rest."""
+    from ._excitation import rest_reason
+
+    note = rest_reason(system)
+    if note is None:
+        return {}
+    sys.stderr.write(f"gearjax: note: {note}\n")
+    return {"note": note}
+
+
 def _settings(args) -> dict:
     """The ``Settings`` options of ``_dynamics_options`` (``--coupling`` aside)."""
     return {"periods": args.periods, "cutoff_hz": args.cutoff_hz, "method": args.method,
@@ -682,6 +693,7 @@ def _simulate(args) -> None:
     from ._simulate import Response, simulate
 
     system = _dynamic_system(args)
+    note = _rest_note(system)
     response = simulate(system, rpm=args.rpm, coupling=args.coupling, **_settings(args))
     # Through the class: anything with a Response's histories and summary() renders.
     _warn_contact(response.summary())
@@ -691,7 +703,7 @@ def _simulate(args) -> None:
         _write_figure(args, Response.figure(response, title=args.model))
     if args.json:
         # summary()["pairs"] holds every pair's statistics, the first's also under today's keys
-        _emit({"model": args.model, "coupling": args.coupling, **Response.to_json(response)})
+        _emit({"model": args.model, "coupling": args.coupling, **Response.to_json(response), **note})
         return
     print(Response.table(response, args.model, args.coupling))
     pairs = response.summary().get("pairs", {})
@@ -792,6 +804,7 @@ def _sweep(args) -> None:
             raise ModelError(f"{flag} is for a --param grid, whose chunks it spreads; a sweep of one "
                              "design runs as one compiled batch on one device")
     system = _dynamic_system(args)
+    note = _rest_note(system)
     # the library refuses a direction with the harmonic engine, saying why (exit 2)
     chunk = {} if args.chunk is None else {"chunk": args.chunk}  # or the sweep's own default
     result = sweep(system, rpm, coupling=args.coupling, direction=args.direction, **chunk,
@@ -802,7 +815,7 @@ def _sweep(args) -> None:
     if args.plot is not None:
         _write_figure(args, result.figure(title=args.model))
     if args.json:
-        _emit({"model": args.model, "coupling": args.coupling, **result.to_json()})
+        _emit({"model": args.model, "coupling": args.coupling, **result.to_json(), **note})
         return
     print(result.table(args.model))
 

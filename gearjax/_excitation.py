@@ -129,3 +129,26 @@ def eccentricity_mass_row(mass, eccentricity, phase):
     """Coefficient of θ̈z in the (x, y) equations once moved to the left (Eq. 28):
     m ẍ − m e sin Φ θ̈z … and m ÿ + m e cos Φ θ̈z …, i.e. m e (−sin Φ, cos Φ)."""
     return mass * eccentricity * jnp.stack([-jnp.sin(phase), jnp.cos(phase)])
+
+
+_DEVIATIONS = ("amplitude", "depth", "deviation")
+"""The fields that set a profile form's deviation (``_profiles``): all zero, no excitation."""
+
+
+def rest_reason(system) -> str | None:
+    """Why the steady state of ``system`` is rest, every output zero; None where it is not
+    (or cannot be told: traced values, a mesh with backlash, whose smoothed contact law acts
+    even at zero approach). With no input torque the mesh carries no static force for kg(t)
+    to modulate, and with no profile error, misalignment or eccentricity nothing else excites
+    the system (docs/theory.md §9)."""
+    if any(pair.contact != "linear" for pair in system.pairs):
+        return None
+    deviations = [getattr(form, name) for pair in system.pairs for form in pair.profile_errors
+                  for name in _DEVIATIONS if hasattr(form, name)]
+    excitations = [system.torque, *deviations, *(pair.misalignment for pair in system.pairs),
+                   *(disk.eccentricity for disk in system.disks)]
+    if not all(is_zero(x) for x in excitations):
+        return None
+    return ("no load and no excitation: the input torque is 0 and no profile error, misalignment "
+            "or eccentricity is set, so the steady state is rest and every output is 0; give "
+            "--torque NM or an error (--set pair.profile_error_um=…, gear.driving.eccentricity_um=…)")

@@ -145,3 +145,21 @@ def test_python_dash_m_gearjax(tmp_path):
     assert done.returncode == 2 and done.stdout == ""
     assert "argument --modes: 0 is out of range; valid range: integer >= 1" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_a_run_at_rest_says_why(capsys):
+    """No torque and no error: the zero response is named as such, on stderr and in JSON;
+    a torque (or any error) makes the response nonzero and the note goes."""
+    data = run_json(capsys, "simulate", "kahraman1992", "--rpm", "3000")
+    assert data["note"].startswith("no load and no excitation: the input torque is 0")
+    assert data["dte_rms_m"] == 0.0
+    code, _, err = run(capsys, "simulate", "kahraman1992", "--rpm", "3000", "--torque", "100")
+    assert code == 0 and "no load" not in err
+    from gearjax import apply_overrides, load_model
+    from gearjax._excitation import rest_reason
+
+    system = load_model("kahraman1992")
+    assert rest_reason(system) is not None
+    for name in ("pair.profile_error_um", "gear.driving.eccentricity_um",
+                 "pair.misalignment_driving_x_mrad"):
+        assert rest_reason(apply_overrides(system, {name: 1.0})) is None, name
