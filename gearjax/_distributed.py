@@ -3,10 +3,13 @@ is sharded over, the processes of a distributed run (``jax.distributed``) and ho
 the chunks, and the chunk size that fits a device's memory.
 
 Within a process a grid step runs one chunk on each local device at once, as a ``shard_map``
-over a one-axis device mesh: each device runs the same compiled batch, of the same shape, as a
-one-device run would, so that the results do not depend on the device count to the last bit,
-and each device's adaptive while-loops stop on their own (a ``pmap`` or a sharded ``vmap``
-would keep every device stepping until the slowest run of all has finished).
+over a one-axis device mesh: each device runs its own batch, of the same shape on any device
+count, so that the results do not depend on that count to the last bit, and each device's
+adaptive while-loops stop on their own (a ``pmap`` or a sharded ``vmap`` would keep every
+device stepping until the slowest run of all has finished). On an accelerator a device's batch
+is the one-device program's vmapped batch; CPU devices take their runs one at a time
+(``_grid._batch_sharded`` says why), which rounds in the last bits otherwise than one CPU
+device's vmapped batch (a few 1e-15, relative).
 
 Across processes nothing is exchanged but a few integers: every process derives the same list
 of chunks from the same arguments, process 0 says which are still missing from the chunk

@@ -99,9 +99,21 @@ _batch_jit = jax.jit(_batch, static_argnums=(1, 4, 5, 6))
 
 @functools.partial(jax.jit, static_argnums=(1, 4, 5, 6, 7))
 def _batch_sharded(system, names, values, speeds, settings, run, couplings, devices):
-    """``_batch`` with one chunk on each of ``devices`` (``_distributed.sharded``)."""
-    body = lambda design, v, w: _batch(design, names, v, w, settings, run, couplings)  # noqa: E731
-    return distributed.sharded(body, devices)(system, values, speeds)
+    """``_batch`` with one chunk on each of ``devices`` (``_distributed.sharded``).
+
+    On CPU devices each runs its chunk one run at a time: they share one thread pool, in
+    which jaxlib's batched LAPACK kernels (eig, eigh over a vmapped batch) wait for tasks of
+    their own, so that two devices running them at once can take every thread and wait for
+    ever (seen with 2 and 4 devices on 2 cores). One run at a time gives each kernel a batch
+    of one, which runs inline, and the same numbers (each matrix is its own LAPACK call
+    either way)."""
+    def chunk(design, v, w):
+        if devices[0].platform != "cpu":
+            return _batch(design, names, v, w, settings, run, couplings)
+        one = lambda x: _batch(design, names, x[0][None], x[1][None], settings, run, couplings)  # noqa: E731
+        return jax.tree.map(lambda a: a[:, 0], jax.lax.map(one, (v, w)))
+
+    return distributed.sharded(chunk, devices)(system, values, speeds)
 
 
 @dataclass(frozen=True)
@@ -590,7 +602,8 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
       alone (``_files.savez``). Required in a distributed run, whose processes share their
       chunks through that folder.
     - ``devices``: how many of this process's devices to use (default: all), one chunk on each
-      at a time; the result is the same to the last bit on any count.
+      at a time; the result is the same to the last bit on any count above one (on CPU
+      devices, to a few 1e-15 of one device's: ``_batch_sharded``).
     - ``progress``: a progress bar on stderr (default: on a terminal, with more than one chunk).
     - ``allow_failures``: return failed points as NaN (``status`` ≠ 0) instead of raising
       ``IntegrationError`` (which is raised after ``output`` is written).

@@ -62,22 +62,24 @@ def reference(tmp_path_factory):
     return path.read_bytes()
 
 
-def test_four_devices_write_the_one_device_file(reference, tmp_path):
-    files = {n: tmp_path / f"{n}.npz" for n in (1, 4)}
-    for n, path in files.items():  # sharded and unsharded, in one device configuration
+def test_four_devices_write_the_two_device_file(reference, tmp_path):
+    files = {n: tmp_path / f"{n}.npz" for n in (1, 2, 4)}
+    for n, path in files.items():  # one process layout, sharded over 1, 2 and 4 devices
         _finish([_gearjax([*GRID, "--output", str(path), "--devices", str(n)], _env(devices=4))])
-    assert files[4].read_bytes() == files[1].read_bytes()
-    grid, one = gj.load_grid(files[4]), _grid_of(reference, tmp_path)
+    assert files[4].read_bytes() == files[2].read_bytes()
+    grid = gj.load_grid(files[4])
     assert grid.shape == (2, 2, 2) and not np.any(grid.status)
     assert np.all(np.isfinite(grid.stats["dte_rms_m"]))
-    # A process started with four CPU devices is compiled for another device layout and
-    # rounds otherwise in the last bits (seen: 1e-15 relative; the Newton residual, a norm of
-    # round-off near 1e-14, to its own size): it equals the one-device process only to that.
-    for key, values in grid.stats.items():
-        if key == "residual":
-            np.testing.assert_allclose(values, one.stats[key], rtol=0, atol=1e-15)
-        else:
-            np.testing.assert_allclose(values, one.stats[key], rtol=1e-13, atol=0, err_msg=key)
+    # CPU devices run one run at a time (a vmapped batch of LAPACK calls can deadlock their
+    # shared thread pool): the one-device grid's vmapped batch rounds otherwise in the last
+    # bits, and so does a process started with one device (compiled for another layout).
+    for other in (gj.load_grid(files[1]), _grid_of(reference, tmp_path)):
+        np.testing.assert_array_equal(grid.status, other.status)
+        for key, values in grid.stats.items():
+            if key == "residual":  # a norm of round-off, ~1e-14: to its own size
+                np.testing.assert_allclose(values, other.stats[key], rtol=0, atol=1e-15)
+            else:
+                np.testing.assert_allclose(values, other.stats[key], rtol=1e-13, atol=0, err_msg=key)
 
 
 def _grid_of(data: bytes, folder):
