@@ -105,12 +105,16 @@ def _batch_sharded(system, names, values, speeds, settings, run, couplings, devi
     which jaxlib's batched LAPACK kernels (eig, eigh over a vmapped batch) wait for tasks of
     their own, so that two devices running them at once can take every thread and wait for
     ever (seen with 2 and 4 devices on 2 cores). One run at a time gives each kernel a batch
-    of one, which runs inline, and the same numbers (each matrix is its own LAPACK call
-    either way)."""
+    of one, which runs inline; the arithmetic around the kernels, no longer vectorised over a
+    batch, rounds otherwise than one device's vmapped batch in the last bits (a few 1e-15)."""
     def chunk(design, v, w):
         if devices[0].platform != "cpu":
             return _batch(design, names, v, w, settings, run, couplings)
-        one = lambda x: _batch(design, names, x[0][None], x[1][None], settings, run, couplings)  # noqa: E731
+
+        def one(run_values):
+            value, speed = run_values
+            return _batch(design, names, value[None], speed[None], settings, run, couplings)
+
         return jax.tree.map(lambda a: a[:, 0], jax.lax.map(one, (v, w)))
 
     return distributed.sharded(chunk, devices)(system, values, speeds)
