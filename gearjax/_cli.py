@@ -334,6 +334,8 @@ def _parser() -> _Parser:
     p.add_argument("--rpm", type=_speed, help="input-shaft speed [rpm] (default: the model's)")
     p.add_argument("--modes", type=_modes, help=f"flexible modes to list (default {DEFAULT_MODES}; "
                    "more than the model has is an error)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write the modes as CSV: mode, frequency_hz, label, whirl")
 
     p = model_command("campbell", "Campbell diagram: natural frequencies over input-shaft speed")
     p.add_argument("--rpm", type=_speed_range, required=True, metavar="START:STOP:COUNT",
@@ -341,6 +343,8 @@ def _parser() -> _Parser:
     p.add_argument("--modes", type=_modes, help=f"flexible modes (default {DEFAULT_MODES}; more than "
                    "the model has is an error)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="write the diagram to FILE")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write the diagram's data as CSV: rpm, then mode_<k>_hz per mode")
     p.add_argument("--no-mesh", action="store_true",
                    help="also compute the system without mesh coupling (kg = k0 = 0) and show "
                         "it side by side")
@@ -507,7 +511,7 @@ def _write_figure(args, figure) -> None:
 
 def _write_csv(args, columns: dict) -> None:
     """``--output`` as CSV: one column per entry, the header naming each with its unit."""
-    from ._simulate import write_csv
+    from ._files import write_csv
 
     _write(args, "--output", lambda f: write_csv(f, columns))
 
@@ -525,6 +529,10 @@ def _modal(args) -> None:
     system = _load(args)
     result = modal(system, rpm=args.rpm, n_modes=args.modes or DEFAULT_MODES)
     _check_modes(args, len(result.frequencies_hz), result.rigid_body_modes)
+    if args.output is not None:
+        _write_csv(args, {"mode": range(1, len(result.frequencies_hz) + 1),
+                          "frequency_hz": result.frequencies_hz, "label": list(result.labels),
+                          "whirl": list(result.whirl)})
     if args.json:
         _emit({"model": args.model, "rpm": result.rpm, "rigid_body_modes": result.rigid_body_modes,
                "frequencies_hz": [float(f) for f in result.frequencies_hz],
@@ -550,6 +558,19 @@ def _campbell_table(result, title: str) -> str:
     return "\n".join(lines)
 
 
+def _campbell_columns(rpm, result, uncoupled) -> dict:
+    """``campbell --output``: the speed, then each flexible mode's frequency (``_no_mesh`` ones
+    after them with ``--no-mesh``)."""
+    import numpy as np
+
+    columns = {"rpm": rpm}
+    for suffix, r in (("", result), ("_no_mesh", uncoupled)):
+        if r is not None:
+            freqs = np.asarray(r.frequencies_hz, float)
+            columns.update({f"mode_{k + 1}{suffix}_hz": freqs[:, k] for k in range(freqs.shape[1])})
+    return columns
+
+
 def _is_train(result) -> bool:
     """A Campbell result of several gear pairs (more than one 1x mesh line)."""
     return sum(line.kind == "mesh" and line.order == 1 for line in result.excitations) > 1
@@ -568,6 +589,8 @@ def _campbell(args) -> None:
     _check_modes(args, result.frequencies_hz.shape[1], result.rigid_body_modes)
     uncoupled = (campbell(without_mesh(system), rpm, n_modes=args.modes or DEFAULT_MODES)
                  if args.no_mesh else None)
+    if args.output is not None:
+        _write_csv(args, _campbell_columns(rpm, result, uncoupled))
     if args.plot is not None:
         from ._plot import campbell_figure
 

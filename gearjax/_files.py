@@ -13,6 +13,8 @@
 - ``write_or_rescue``: ``write_atomic``, and when that fails anyway (the disk filled up,
   the folder went away), the same content to a new file in the system's temporary folder;
   ``OutputError`` says where it went.
+- ``write_csv``: columns as CSV, the header naming each with its unit; numbers written in
+  full precision, text quoted where it holds a comma.
 - ``savez``: ``np.savez``'s format with fixed entry dates, so that the same arrays always give
   the same bytes (a grid computed by any number of processes, or resumed, is the same file).
 """
@@ -20,6 +22,8 @@
 from __future__ import annotations
 
 import contextlib
+import csv
+import io
 import os
 import secrets
 import tempfile
@@ -173,3 +177,20 @@ def savez(f: BinaryIO, arrays: dict):
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             with z.open(info, "w", force_zip64=True) as out:
                 np.lib.format.write_array(out, np.asanyarray(value), allow_pickle=False)
+
+
+def write_csv(file: BinaryIO, columns: dict):
+    """``columns`` ({header: values}) as CSV to the binary ``file``, one row per entry of the
+    values: numbers as ``%.10e`` (integers as such beside text), text (mode labels) as it is,
+    quoted where it needs it."""
+    values = [np.asarray(v) for v in columns.values()]
+    if all(v.dtype.kind in "biuf" for v in values):
+        table = np.column_stack([v.astype(float) for v in values])
+        np.savetxt(file, table, delimiter=",", header=",".join(columns), comments="", fmt="%.10e")
+        return
+    text = io.TextIOWrapper(file, encoding="utf-8", newline="")
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(columns)
+    for row in zip(*values):
+        writer.writerow([f"{x:.10e}" if v.dtype.kind == "f" else str(x) for x, v in zip(row, values)])
+    text.detach()  # flushed; the caller closes ``file``

@@ -163,3 +163,22 @@ def test_a_run_at_rest_says_why(capsys):
     for name in ("pair.profile_error_um", "gear.driving.eccentricity_um",
                  "pair.misalignment_driving_x_mrad"):
         assert rest_reason(apply_overrides(system, {name: 1.0})) is None, name
+
+
+def test_modal_and_campbell_write_csv(capsys, tmp_path):
+    modal_csv, campbell_csv = tmp_path / "modes.csv", tmp_path / "campbell.csv"
+    data = run_json(capsys, "modal", "kahraman1992", "--modes", "4", "--output", str(modal_csv))
+    lines = modal_csv.read_text().splitlines()
+    assert lines[0] == "mode,frequency_hz,label,whirl" and len(lines) == 5
+    rows = list(__import__("csv").reader(lines[1:]))  # labels with commas are quoted
+    assert [int(r[0]) for r in rows] == [1, 2, 3, 4] and [r[2] for r in rows] == data["labels"]
+    np.testing.assert_allclose([float(r[1]) for r in rows], data["frequencies_hz"], rtol=1e-10)
+    out = run_json(capsys, "campbell", "kahraman1992", "--rpm", "0:1000:3", "--modes", "3",
+                   "--no-mesh", "--output", str(campbell_csv))
+    table = np.loadtxt(campbell_csv, delimiter=",", skiprows=1)
+    header = campbell_csv.read_text().splitlines()[0].split(",")
+    assert header == ["rpm", "mode_1_hz", "mode_2_hz", "mode_3_hz", "mode_1_no_mesh_hz",
+                      "mode_2_no_mesh_hz", "mode_3_no_mesh_hz"]
+    np.testing.assert_allclose(table[:, 0], out["rpm"])
+    np.testing.assert_allclose(table[:, 1:4], out["frequencies_hz"], rtol=1e-10)
+    np.testing.assert_allclose(table[:, 4:], out["frequencies_hz_no_mesh"], rtol=1e-10)
