@@ -51,6 +51,7 @@ from . import _distributed as distributed
 from ._files import savez, write_atomic
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
+from ._progress import Progress
 from ._simulate import (
     Plan,
     Settings,
@@ -62,7 +63,7 @@ from ._simulate import (
 )
 from ._steady import steady_state
 from ._study import check_speeds
-from ._sweep import balanced, plan_common, progress_bar
+from ._sweep import balanced, plan_common
 from ._units import m_to_um, rpm_to_rad_per_s
 from ._validation import IntegrationError, ModelError
 
@@ -678,17 +679,17 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
     share = sum(len(parts[i][1]) for i in mine)
     if progress is None:
         progress = sys.stderr.isatty() and share > chunk
-    done, couplings = 0, _couplings(coupling)
-    for step in _steps(mine, parts, len(local)):
-        group, _, size = parts[step[0]]
-        results = _run_chunks(group, [parts[i][1] for i in step], size, grid, speeds, settings,
-                              couplings, local)
-        for i, result in zip(step, results):
-            pieces[i] = result
-            if store is not None:
-                store.save(i, result, parts[i][1])
-            done += len(parts[i][1])
-        progress_bar(done, share, progress, "runs")
+    couplings = _couplings(coupling)
+    with Progress(share, progress, "runs") as bar:
+        for step in _steps(mine, parts, len(local)):
+            group, _, size = parts[step[0]]
+            results = _run_chunks(group, [parts[i][1] for i in step], size, grid, speeds, settings,
+                                  couplings, local)
+            for i, result in zip(step, results):
+                pieces[i] = result
+                if store is not None:
+                    store.save(i, result, parts[i][1])
+                bar.advance(len(parts[i][1]))
     if count > 1:  # the other processes' chunks, from the folder
         distributed.barrier("grid-computed")
         for i, (_, part, _) in enumerate(parts):

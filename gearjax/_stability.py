@@ -27,10 +27,10 @@ from ._dynamics import reduce
 from ._grid import _group_plan, axes
 from ._harmonic import UNSTABLE, floquet_max
 from ._overrides import apply_overrides
+from ._progress import Progress
 from ._simulate import Plan, Settings, check_dynamics_memory
 from ._steady import at_speed
 from ._study import check_speeds
-from ._sweep import progress_bar
 from ._units import rpm_to_rad_per_s
 from ._validation import ModelError
 
@@ -184,18 +184,17 @@ def stability(system, rpm, *, param=None, harmonics: int | None = None,
     if progress is None:
         progress = sys.stderr.isatty() and total > chunk
     mu = np.full((n_values, len(rpm)), np.nan)
-    done = 0
-    for design, names, members, run in groups:
-        points = np.array([(i, s) for i in members for s in range(len(rpm))], dtype=np.int64)
-        for start in range(0, len(points), chunk):
-            part = points[start:start + chunk]
-            padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
-            values = (axis.values[padded[:, :1]] if names else np.zeros((chunk, 0)))
-            out = jax.device_get(_multipliers_jit(design, names, jnp.asarray(values, float),
-                                                  jnp.asarray(speeds[padded[:, 1]]), run))
-            mu[part[:, 0], part[:, 1]] = np.asarray(out)[: len(part)]
-            done += len(part)
-            progress_bar(done, total, progress, "points")
+    with Progress(total, progress, "points") as bar:
+        for design, names, members, run in groups:
+            points = np.array([(i, s) for i in members for s in range(len(rpm))], dtype=np.int64)
+            for start in range(0, len(points), chunk):
+                part = points[start:start + chunk]
+                padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
+                values = (axis.values[padded[:, :1]] if names else np.zeros((chunk, 0)))
+                out = jax.device_get(_multipliers_jit(design, names, jnp.asarray(values, float),
+                                                      jnp.asarray(speeds[padded[:, 1]]), run))
+                mu[part[:, 0], part[:, 1]] = np.asarray(out)[: len(part)]
+                bar.advance(len(part))
     runs = [run for *_, run in groups]
     return StabilityResult(rpm=rpm, floquet_max=mu[0] if axis is None else mu,
                            harmonics=tuple(r.grid.harmonics for r in runs),

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import _harmonic as harmonic
 from ._dynamics import reduce
+from ._progress import Progress
 from ._simulate import (
     CONTACT,
     Settings,
@@ -290,17 +291,6 @@ class SweepResult:
         return sweep_figure(self, title=title)
 
 
-def progress_bar(done, total, enabled, what="speeds"):
-    """A progress bar on stderr: ``done`` of ``total`` ``what``."""
-    if enabled:
-        width = 30
-        filled = int(width * done / total)
-        sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {what}")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
 def balanced(count: int, chunk: int) -> int:
     """The chunk size for ``count`` runs in chunks of at most ``chunk``, as even as possible,
     so that the last chunk is not mostly padding (17 runs: 9 + 8, not 16 + 1)."""
@@ -310,20 +300,20 @@ def balanced(count: int, chunk: int) -> int:
 
 def _run(system, speeds, settings, chunk, progress):
     run = plan(system, settings, speeds, batch=chunk)
-    stats, done = {}, 0
-    for picked, group in harmonic_groups(system, settings, speeds, run):
-        # each group compiles its own shape anyway; a train's torus may hold fewer runs
-        size = balanced(len(picked), batch_size(system, group, chunk))
-        for start in range(0, len(picked), size):
-            part = speeds[picked[start:start + size]]
-            pad = size - len(part)  # keep one compiled shape for every chunk of the group
-            padded = np.concatenate([part, np.repeat(part[-1:], pad)])
-            out = jax.device_get(_batched_jit(system, jnp.asarray(padded), settings, group))
-            for k, v in out.items():
-                stats.setdefault(k, np.zeros((len(speeds), *np.shape(v)[1:]), np.asarray(v).dtype))
-                stats[k][picked[start:start + size]] = np.asarray(v)[:len(part)]
-            done += len(part)
-            progress_bar(done, len(speeds), progress)
+    stats = {}
+    with Progress(len(speeds), progress) as bar:
+        for picked, group in harmonic_groups(system, settings, speeds, run):
+            # each group compiles its own shape anyway; a train's torus may hold fewer runs
+            size = balanced(len(picked), batch_size(system, group, chunk))
+            for start in range(0, len(picked), size):
+                part = speeds[picked[start:start + size]]
+                pad = size - len(part)  # keep one compiled shape for every chunk of the group
+                padded = np.concatenate([part, np.repeat(part[-1:], pad)])
+                out = jax.device_get(_batched_jit(system, jnp.asarray(padded), settings, group))
+                for k, v in out.items():
+                    stats.setdefault(k, np.zeros((len(speeds), *np.shape(v)[1:]), np.asarray(v).dtype))
+                    stats[k][picked[start:start + size]] = np.asarray(v)[:len(part)]
+                bar.advance(len(part))
     check_status(stats["status"], f"{settings.coupling} coupling")
     return stats, run
 
@@ -353,11 +343,13 @@ def _run_continued(system, speeds, settings, direction, progress):
     state = jnp.zeros(2 * modes)
     order = np.argsort(speeds, kind="stable")
     stats = {}
-    for done, i in enumerate(order if direction == "up" else order[::-1]):
-        out, state = jax.device_get(_continued_jit(system, jnp.asarray(speeds[i]), state, settings, run))
-        for k, v in out.items():
-            stats.setdefault(k, np.zeros((len(speeds), *np.shape(v)), np.asarray(v).dtype))[i] = v
-        progress_bar(done + 1, len(speeds), progress)
+    with Progress(len(speeds), progress) as bar:
+        for i in order if direction == "up" else order[::-1]:
+            out, state = jax.device_get(_continued_jit(system, jnp.asarray(speeds[i]), state, settings,
+                                                       run))
+            for k, v in out.items():
+                stats.setdefault(k, np.zeros((len(speeds), *np.shape(v)), np.asarray(v).dtype))[i] = v
+            bar.advance()
     check_status(stats["status"], f"{settings.coupling} coupling, {direction}-sweep")
     return stats, run
 

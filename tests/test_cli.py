@@ -182,3 +182,16 @@ def test_modal_and_campbell_write_csv(capsys, tmp_path):
     np.testing.assert_allclose(table[:, 0], out["rpm"])
     np.testing.assert_allclose(table[:, 1:4], out["frequencies_hz"], rtol=1e-10)
     np.testing.assert_allclose(table[:, 4:], out["frequencies_hz_no_mesh"], rtol=1e-10)
+
+
+def test_progress_shows_count_rate_and_time_left(capsys):
+    from gearjax._progress import Progress
+
+    with Progress(3, True, "runs") as bar:
+        for _ in range(3):
+            bar.advance()
+    err = capsys.readouterr().err
+    assert "3/3" in err and "runs" in err and "<" in err  # done, the unit, elapsed<left
+    with Progress(3, False, "runs") as bar:
+        bar.advance(3)
+    assert capsys.readouterr().err == ""  # disabled: nothing (piped --json)
