@@ -79,3 +79,30 @@ def contact_fractions(pair, p, revolutions):
     return {"separation_fraction": xp.mean(state == 0, axis=0),
             "back_contact_fraction": xp.mean(state == -1, axis=0),
             "impacts_per_revolution": impacts / revolutions}
+
+
+RESOLUTION = 10.0
+"""The largest step of the approach between two samples of the harmonic engine's time grid
+near a kink of the law (``kink_step``), in smoothing lengths s, up to which the kinks count as
+resolved (docs/theory.md §15.5): on the mesh oscillator at its natural frequency the DTE RMS is
+1.6e-7, 1.1e-5 and 1.9e-4 off the time engine's at 2.7, 5.2 and 10.3 s, 1.2e-4 to 7.5e-4 at
+20–80 s; its response curve with 16 harmonics and s = 0.01 µm (125 s) has spurious folds,
+with 32 harmonics and s = 0.1 µm (7.2 s) none."""
+
+BEND = 37.0
+"""How far from a kink, in smoothing lengths, the smoothed law differs from f (exp(−37) < 1e-16)."""
+
+
+def kink_step(p, backlash, smoothing):
+    """The largest step |p(t_{k+1}) − p(t_k)| [m] between consecutive samples p (…, samples:
+    the last axis one period, periodic) over the intervals that come within ``BEND`` s of a kink
+    of the law (p = 0 or p = −b); 0 where none does, and for b = 0 (the linear law). Compared
+    with ``RESOLUTION`` s it says whether the time grid resolves the kinks. NumPy or JAX."""
+    xp = jnp if isinstance(p, jax.Array) else np
+    after = xp.roll(p, -1, axis=-1)
+    low, high = xp.minimum(p, after), xp.maximum(p, after)
+    reach = BEND * smoothing
+    near = (((low <= reach) & (high >= -reach))
+            | ((low <= -backlash + reach) & (high >= -backlash - reach)))
+    step = xp.max(xp.where(near, high - low, 0.0), axis=-1)
+    return xp.where(backlash > 0, step, 0.0)

@@ -18,6 +18,7 @@ Newton matrix, not the residual that each point solves, so it costs convergence 
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass, replace
 
 import jax
@@ -67,7 +68,8 @@ def _residual(system, settings, run, shape, z, rpm):
 def _point(system, settings, run, shape, z, rpm):
     """The statistics of the steady state with channel coefficients z at ``rpm``: DTE RMS and
     peak-to-peak [m], mesh-force RMS and minimum [N], the contact fractions of the first pair
-    over the grid's samples, and the largest Floquet multiplier."""
+    over the grid's samples, the largest Floquet multiplier, and the largest step of the
+    approach between two samples near a kink of the contact law (``_backlash.kink_step``)."""
     problem = _problem(system, rpm_to_rad_per_s(rpm), settings, run)
     r = problem.reduced
     _, loads = problem.channel_residual(z.reshape(shape))
@@ -78,8 +80,12 @@ def _point(system, settings, run, shape, z, rpm):
     rate = problem._synthesise(1j * problem.omega * z[..., 0]).reshape(-1)
     kg, kge = (f[0].reshape(-1) for f in (problem.kg, problem.kge))
     force = backlash.mesh_force(pair, kg, kge, delta, rate, r.mesh_damping[0])
-    fractions = backlash.contact_fractions(pair, backlash.approach(kg, kge, delta), 1.0)
-    return {"dte_rms_m": jnp.std(delta), "dte_pp_m": jnp.max(delta) - jnp.min(delta),
+    p = backlash.approach(kg, kge, delta)
+    fractions = backlash.contact_fractions(pair, p, 1.0)
+    step = (jnp.max(backlash.kink_step(p.reshape(problem.g.shape), pair.backlash, pair.contact_smoothing))
+            if pair.contact != "linear" else jnp.zeros(()))
+    return {"approach_step_m": step,
+            "dte_rms_m": jnp.std(delta), "dte_pp_m": jnp.max(delta) - jnp.min(delta),
             "mesh_force_rms_n": jnp.std(force), "mesh_force_min_n": jnp.min(force),
             "separation_fraction": fractions["separation_fraction"],
             "back_contact_fraction": fractions["back_contact_fraction"],
@@ -90,7 +96,11 @@ def _point(system, settings, run, shape, z, rpm):
 class ResponseCurve:
     """A traced response curve: per point the input speed ``rpm`` and the statistics (SI), the
     largest Floquet multiplier and whether the steady state is ``stable``; the fold (jump)
-    speeds ``folds_rpm``; the retained ``harmonics``."""
+    speeds ``folds_rpm``; the retained ``harmonics``. A mesh with backlash: its smoothing
+    length ``contact_smoothing_m``, the largest step of the approach between two samples of the
+    harmonic engine's time grid near a kink of the law over all points, ``approach_step_m``, and
+    whether that step resolves the kinks, ``resolved`` (at most ``_backlash.RESOLUTION`` times
+    the smoothing; docs/theory.md §15.5); None, None and True for a linear mesh."""
 
     rpm: np.ndarray
     dte_rms_m: np.ndarray
@@ -103,6 +113,9 @@ class ResponseCurve:
     stable: np.ndarray
     folds_rpm: np.ndarray
     harmonics: int
+    contact_smoothing_m: float | None = None
+    approach_step_m: float | None = None
+    resolved: bool = True
 
     def at(self, rpm: float) -> list[dict]:
         """The curve's points at exactly ``rpm`` [rpm] — those that ``response_curve(...,
@@ -129,7 +142,25 @@ class ResponseCurve:
                 "separation_fraction", "back_contact_fraction", "floquet_max", "stable")
         return {**{k: np.asarray(getattr(self, k)).tolist() for k in keys},
                 "folds_rpm": self.folds_rpm.tolist(), "branches": self.branches(),
-                "method": "harmonic", "harmonics": self.harmonics}
+                "method": "harmonic", "harmonics": self.harmonics,
+                **({} if self.contact_smoothing_m is None else {
+                    "contact_smoothing_m": self.contact_smoothing_m,
+                    "approach_step_m": self.approach_step_m, "resolved": bool(self.resolved)})}
+
+    def resolution_warning(self, pair: str = "the pair") -> str | None:
+        """What to do when the harmonic engine's time grid does not resolve the kinks of the
+        contact law (``resolved`` false), naming ``pair``; None when it does."""
+        if self.resolved or self.contact_smoothing_m is None:
+            return None
+        s, step = self.contact_smoothing_m, self.approach_step_m
+        smoothing = _round_up(step / backlash.RESOLUTION * 1e6)
+        harmonics = int(np.ceil(self.harmonics * step / (backlash.RESOLUTION * s)))
+        return (f"{pair}: the contact law's kinks are not resolved with {self.harmonics} harmonics: "
+                f"the approach steps by up to {step * 1e6:.3g} µm between two time samples near a "
+                f"kink, {step / s:.0f} times the smoothing of {s * 1e6:.3g} µm (resolved up to "
+                f"{backlash.RESOLUTION:g} times): the folds and statistics may be spurious; raise "
+                f"pair.contact_smoothing_um to at least {smoothing:g} µm, or --harmonics to about "
+                f"{harmonics} (docs/theory.md §15.5)")
 
     def figure(self, title: str | None = None):
         """The DTE RMS over speed, stable points solid and unstable dashed, the folds marked."""
@@ -194,9 +225,31 @@ def response_curve(system, rpm_start: float, rpm_stop: float, *, coupling: str =
     point = jax.jit(jax.vmap(functools.partial(_point, system, settings, run, shape)))
     stats = jax.device_get(point(jnp.asarray(xs), jnp.asarray(lams)))
     mu = np.asarray(stats["floquet_max"])
-    return ResponseCurve(rpm=lams, **{k: np.asarray(v) for k, v in stats.items()},
-                         stable=mu <= 1 + harmonic.UNSTABLE, folds_rpm=np.asarray(branch.folds),
-                         harmonics=run.grid.harmonics)
+    steps = np.asarray(stats.pop("approach_step_m"))
+    pair = system.pairs[0]
+    contact = {}
+    if pair.contact != "linear":
+        s = float(pair.contact_smoothing)
+        contact = dict(contact_smoothing_m=s, approach_step_m=float(np.max(steps)),
+                       resolved=bool(np.max(steps) <= backlash.RESOLUTION * s))
+    curve = ResponseCurve(rpm=lams, **{k: np.asarray(v) for k, v in stats.items()},
+                          stable=mu <= 1 + harmonic.UNSTABLE, folds_rpm=np.asarray(branch.folds),
+                          harmonics=run.grid.harmonics, **contact)
+    message = curve.resolution_warning(f"pair '{pair.name}'")
+    if message:
+        warnings.warn(f"gearjax: {message}", UnresolvedContactWarning, stacklevel=2)
+    return curve
+
+
+class UnresolvedContactWarning(UserWarning):
+    """The harmonic engine's time grid does not resolve the kinks of a contact law with
+    backlash (``ResponseCurve.resolved``)."""
+
+
+def _round_up(value: float) -> float:
+    """``value`` rounded up to two significant digits."""
+    scale = 10.0 ** (np.floor(np.log10(value)) - 1)
+    return float(np.ceil(value / scale - 1e-9) * scale)
 
 
 def _check_at(at, rpm_start, rpm_stop) -> np.ndarray:

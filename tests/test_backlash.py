@@ -16,6 +16,7 @@ from systems import MESH_OSCILLATOR, line_inertia, mesh_oscillator
 import gearjax as gj
 from gearjax import _backlash as backlash
 from gearjax import _harmonic as harmonic
+from gearjax._response_curve import UnresolvedContactWarning
 
 RB = 0.045 * np.cos(np.radians(20.0))  # the oscillator's base radius [m]
 TORQUE = 10.0
@@ -109,8 +110,31 @@ def test_time_engine_sweeps_find_both_branches_of_the_loop(jumps):
 
 @pytest.fixture(scope="module")
 def curve():
-    """The harmonic engine's response curve of the loop, 16 harmonics."""
-    return gj.response_curve(loop_system(), 0.9 * RPM_N, 1.05 * RPM_N, harmonics=16)
+    """The harmonic engine's response curve of the loop, 16 harmonics (the default smoothing,
+    0.01 µm, which 16 harmonics do not resolve: ``test_unresolved_contact_is_warned_about``)."""
+    with pytest.warns(UnresolvedContactWarning, match=r"pair 'pair'.* 16 harmonics.*0\.01 µm"):
+        return gj.response_curve(loop_system(), 0.9 * RPM_N, 1.05 * RPM_N, harmonics=16)
+
+
+def test_unresolved_contact_is_warned_about(curve):
+    """With the default smoothing, 0.01 µm, the approach steps by 1.25 µm between two of the 72
+    time samples near a kink (125 s, ``_backlash.RESOLUTION`` is 10): the curve says so, in its
+    JSON too, and the warning (given by the ``curve`` fixture) names what to do."""
+    assert not curve.resolved and curve.contact_smoothing_m == 1e-8
+    assert curve.approach_step_m > 50 * curve.contact_smoothing_m
+    data = curve.to_json()
+    assert data["resolved"] is False and data["approach_step_m"] == curve.approach_step_m
+    message = curve.resolution_warning("pair 'pair'")
+    assert "raise pair.contact_smoothing_um to at least 0.13 µm, or --harmonics to about" in message
+
+
+def test_kink_step_is_the_largest_step_near_a_kink():
+    """Steps of the approach near p = 0 or p = −b only; none near either, or b = 0: 0."""
+    b, s = 3e-6, 1e-9
+    p = np.array([2e-6, 5e-7, -2e-7, -2.9e-6, -3.1e-6, -2.6e-6, -1e-6, -1e-7, 3e-7, 1e-6])
+    assert backlash.kink_step(p, b, s) == pytest.approx(7e-7)  # 5e-7 → −2e-7, not −2e-7 → −2.9e-6
+    assert backlash.kink_step(p[[0]].repeat(3) + [0.0, 1e-6, 2e-6], b, s) == 0.0
+    assert backlash.kink_step(p, 0.0, s) == 0.0
 
 
 def test_harmonic_response_curve_folds_and_stability(jumps, curve):

@@ -20,11 +20,14 @@ period), 6e-5 above the loop, 1e-8 on the lower branch, which keeps contact; the
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from test_backlash import RPM_N, loop_system
 
 import gearjax as gj
+from gearjax._response_curve import UnresolvedContactWarning
 
 SMOOTHING = 1e-7  # [m]
 HARMONICS = 32
@@ -50,9 +53,20 @@ def system():
 @pytest.fixture(scope="module")
 def curve(system):
     """The response curve over the three speeds, every sheet solved at the middle one (the
-    first and the last are the curve's own end points)."""
-    return gj.response_curve(system, SPEEDS[0], SPEEDS[-1], harmonics=HARMONICS, at=SPEEDS[1:-1],
-                             step=STEP)
+    first and the last are the curve's own end points); no warning that the contact's kinks
+    are unresolved (``test_these_settings_resolve_the_kinks``)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnresolvedContactWarning)
+        return gj.response_curve(system, SPEEDS[0], SPEEDS[-1], harmonics=HARMONICS, at=SPEEDS[1:-1],
+                                 step=STEP)
+
+
+def test_these_settings_resolve_the_kinks(curve):
+    """The approach steps by at most 0.72 µm between two time samples near a kink (7.2 times
+    the smoothing; ``_backlash.RESOLUTION`` is 10), on the upper branch inside the loop."""
+    assert curve.resolved and curve.contact_smoothing_m == SMOOTHING
+    assert 5 * SMOOTHING < curve.approach_step_m < 8 * SMOOTHING
+    assert curve.to_json()["resolved"] is True and curve.resolution_warning() is None
 
 
 @pytest.fixture(scope="module")
