@@ -790,9 +790,9 @@ def _sweep_grid(args, rpm) -> None:
 
     from ._grid import grid_sweep
 
-    if args.output is None or args.output.suffix.lower() != ".npz":
-        raise ModelError(f"--param needs --output FILE.npz (got {str(args.output)!r}): the grid's "
-                         "labelled arrays, written chunk by chunk so that a rerun resumes")
+    if args.output is None or args.output.suffix.lower() not in (".npz", ".nc"):
+        raise ModelError(f"--param needs --output FILE.npz or FILE.nc (got {str(args.output)!r}): "
+                         "the grid's labelled arrays, written chunk by chunk so that a rerun resumes")
     if args.plot is not None:
         raise ModelError("--plot is not available with --param; plot the .npz (gearjax.load_grid)")
     if args.direction is not None:

@@ -64,7 +64,7 @@ from ._simulate import (
 from ._steady import steady_state
 from ._study import check_speeds
 from ._sweep import balanced, plan_common
-from ._units import m_to_um, rpm_to_rad_per_s
+from ._units import m_to_um, rpm_to_rad_per_s, unit
 from ._validation import IntegrationError, ModelError
 
 FORMAT = "gearjax-grid-1"
@@ -446,8 +446,28 @@ class GridResult:
         return out
 
     def save(self, path):
-        """Write the ``.npz`` file (atomically)."""
-        _write_atomic(Path(path), lambda f: savez(f, self.arrays()))
+        """Write the grid (atomically): a ``.npz`` file, or for a ``.nc`` name netCDF
+        (``to_xarray``; xarray needed)."""
+        path = Path(path)
+        if path.suffix.lower() == ".nc":
+            data = bytes(self.to_xarray().to_netcdf())
+            _write_atomic(path, lambda f: f.write(data))
+        else:
+            _write_atomic(path, lambda f: savez(f, self.arrays()))
+
+    def to_xarray(self):
+        """The grid as an ``xarray.Dataset`` (xarray is an optional dependency: ``pip install
+        xarray``): the dimensions are the parameter names, ``rpm`` and, for the gear-centre
+        statistics, ``gear`` (driving, driven); every coordinate and variable carries its
+        ``units`` attribute; ``coupling``, ``method`` and ``format`` are global attributes."""
+        xr = _xarray()
+        dims = (*self.names, "rpm")
+        coords = {n: (n, a, {"units": unit(n)}) for n, a in zip(self.names, self.axes)}
+        coords.update(rpm=("rpm", self.rpm, {"units": "rpm"}), gear=("gear", ["driving", "driven"]))
+        variables = {k: (dims + ("gear",) * (np.ndim(v) - len(dims)), v, {"units": _stat_unit(k)})
+                     for k, v in {**self.stats, "status": self.status}.items()}
+        return xr.Dataset(variables, coords, attrs={"format": FORMAT, "coupling": self.coupling,
+                                                    "method": self.method})
 
     def summary(self) -> list[str]:
         """Readable lines: the axes and where the DTE RMS is smallest and largest."""
@@ -479,6 +499,20 @@ class GridResult:
         out.update({k: np.asarray(v).tolist() for k, v in self.stats.items()})
         out["status"] = self.status.tolist()
         return out
+
+
+def _stat_unit(key: str) -> str:
+    """The unit of a grid statistic, from its name's suffix (``dte_rms_m``: m)."""
+    return next((u for suffix, u in (("_m", "m"), ("_n", "N"), ("_hz", "Hz")) if key.endswith(suffix)),
+                "1")
+
+
+def _xarray():
+    try:
+        import xarray
+    except ImportError:
+        raise ModelError("this needs xarray, an optional dependency: pip install xarray") from None
+    return xarray
 
 
 def load_grid(path) -> GridResult:
@@ -597,15 +631,15 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
       group is padded, so every chunk of a group has one compiled shape. None: the chunk of
       the grid being resumed from ``output``'s folder, else one that fits the device
       (``_distributed.chunk_for``: 16 on a CPU, from the memory of an accelerator).
-    - ``output``: a ``.npz`` path: write the result there, and each finished chunk to the folder
-      ``<output>.chunks/`` as it goes (atomically, ``_Store``), with a manifest holding
-      ``_identity`` (model, grid, settings, versions). A run with the same arguments resumes
-      from the chunks that verify as its own and computes the others; one with other arguments
-      starts afresh. The folder is removed once the result is written, and kept when that
-      fails (``ModelError`` naming both: a rerun writes the file without computing). Both
-      places are checked before anything is computed. The file's bytes depend on the result
-      alone (``_files.savez``). Required in a distributed run, whose processes share their
-      chunks through that folder.
+    - ``output``: a ``.npz`` path (or ``.nc``: netCDF, through xarray): write the result
+      there, and each finished chunk to the folder ``<output>.chunks/`` as it goes
+      (atomically, ``_Store``), with a manifest holding ``_identity`` (model, grid, settings,
+      versions). A run with the same arguments resumes from the chunks that verify as its
+      own and computes the others; one with other arguments starts afresh. The folder is
+      removed once the result is written, and kept when that fails (``ModelError`` naming
+      both: a rerun writes the file without computing). Both places are checked before
+      anything is computed. The file's bytes depend on the result alone (``_files.savez``).
+      Required in a distributed run, whose processes share their chunks through that folder.
     - ``devices``: how many of this process's devices to use (default: all), one chunk on each
       at a time; the result is the same to the last bit on any count above one (on CPU
       devices, to a few 1e-15 of one device's: ``_batch_sharded``).
@@ -650,6 +684,8 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
         output = Path(output)
         folder = Path(str(output) + ".chunks")
         _check_destinations(output, folder)
+        if output.suffix.lower() == ".nc":
+            _xarray()  # before anything is computed
     speeds = rpm_to_rad_per_s(rpm)
     groups = _groups(system, grid, speeds, settings)
     if chunk is None:

@@ -43,6 +43,7 @@ from ._dynamics import (
     undamped_spectrum,
 )
 from ._excitation import check_line_count
+from ._files import write_csv
 from ._integrate import ADJOINTS, SOLVERS, integrate
 from ._mesh import local_frame
 from ._train import hunting_revolutions, mesh_rates
@@ -648,13 +649,6 @@ def _every_pair(stats, key: str, speeds: int, worst) -> np.ndarray:
     if pairs and all(key in p for p in pairs.values()):
         return worst(np.stack([first] + [np.atleast_1d(p[key]) for p in pairs.values()]), axis=0)
     return first
-
-
-def write_csv(file, columns: dict) -> None:
-    """``columns`` as CSV to the binary ``file``: a header naming each column with its unit,
-    then one row per sample."""
-    table = np.column_stack([np.asarray(v, float) for v in columns.values()])
-    np.savetxt(file, table, delimiter=",", header=",".join(columns), comments="", fmt="%.10e")
 
 
 @dataclass(frozen=True)

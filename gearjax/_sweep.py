@@ -15,6 +15,7 @@ import numpy as np
 
 from . import _harmonic as harmonic
 from ._dynamics import reduce
+from ._files import write_csv
 from ._progress import Progress
 from ._simulate import (
     CONTACT,
@@ -27,7 +28,6 @@ from ._simulate import (
     pair_names,
     plan,
     solve,
-    write_csv,
 )
 from ._steady import at_speed, steady_state
 from ._steady import statistics as statistics

@@ -190,3 +190,24 @@ def test_failed_harmonic_points_are_nan_and_keep_the_solver_measures(tmp_path):
     assert loaded.method == "harmonic" and set(loaded.stats) == set(stats)
     assert loaded.to_json()["method"] == "harmonic" and loaded.to_json()["floquet_max"][1][0] == 1.2
     np.testing.assert_array_equal(loaded.status, status)
+
+
+def test_grid_as_xarray_and_netcdf(reference, tmp_path):
+    xr = pytest.importorskip("xarray")
+    grid, _ = reference
+    ds = grid.to_xarray()
+    assert ds["dte_rms_m"].dims == (ECC, EF, "rpm") and ds["dte_rms_m"].attrs["units"] == "m"
+    assert ds["loa_rms_m"].dims == (ECC, EF, "rpm", "gear")
+    assert ds[ECC].attrs["units"] == "um" and ds["rpm"].attrs["units"] == "rpm"
+    assert ds["mesh_force_rms_n"].attrs["units"] == "N" and ds.attrs["method"] == grid.method
+    assert list(ds["gear"].values) == ["driving", "driven"]
+    # selection by value, as an engineer reads it: 50 µm runout, 10 µm profile error, 900 rpm
+    np.testing.assert_array_equal(ds["dte_rms_m"].sel({ECC: 50.0, EF: 10.0, "rpm": 900.0}),
+                                  grid.stats["dte_rms_m"][1, 1, 1])
+    path = tmp_path / "grid.nc"
+    grid.save(path)
+    with xr.open_dataset(path) as back:
+        for key in grid.stats:
+            np.testing.assert_array_equal(back[key].values, grid.stats[key], err_msg=key)
+        np.testing.assert_array_equal(back["status"].values, grid.status)
+        assert back["oloa_rms_m"].attrs["units"] == "m" and back[EF].attrs["units"] == "um"
