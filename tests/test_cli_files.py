@@ -196,8 +196,9 @@ def test_output_to_a_full_device_is_rescued(capsys, rescue_dir, monkeypatch):
     """--output /dev/full: writing raises ENOSPC; the CSV goes to a rescue file (status 4), the
     device stays a device, and the JSON (with null for NaN and inf) is still printed."""
     monkeypatch.setattr("gearjax._simulate.simulate", lambda *a, **k: fake_response())
-    code, out, err = run(capsys, "simulate", "kahraman1992", "--rpm", "100", "--output", "/dev/full",
-                         "--json")
+    # a torque: the model at rest would add its note to stderr (the fake response ignores it)
+    code, out, err = run(capsys, "simulate", "kahraman1992", "--rpm", "100", "--torque", "100",
+                         "--output", "/dev/full", "--json")
     assert code == 4
     one_error_line(err, "--output '/dev/full' could not be written", "No space left on device",
                    "saved to")
@@ -214,7 +215,8 @@ def test_output_to_a_full_device_is_rescued(capsys, rescue_dir, monkeypatch):
 def test_written_outputs_are_reported(capsys, tmp_path, monkeypatch):
     monkeypatch.setattr("gearjax._simulate.simulate", lambda *a, **k: fake_response())
     target = tmp_path / "run.csv"
-    code, out, err = run(capsys, "simulate", "kahraman1992", "--rpm", "100", "--output", str(target))
+    code, out, err = run(capsys, "simulate", "kahraman1992", "--rpm", "100", "--torque", "100",
+                         "--output", str(target))
     assert code == 0 and err == "" and out.endswith(f"wrote {target}\n")
     assert target.read_text().startswith("time_s,dte_m,") and list(tmp_path.iterdir()) == [target]
 

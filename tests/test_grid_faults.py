@@ -57,13 +57,13 @@ def break_write(monkeypatch, name, fault):
 
 def count_runs(monkeypatch) -> list:
     """The chunks computed from now on (their first run), as a list that grows."""
-    real, computed = _grid._run_chunk, []
+    real, computed = _grid._run_chunks, []
 
-    def run_chunk(group, part, *args):
-        computed.append(tuple(part[0]))
-        return real(group, part, *args)
+    def run_chunks(group, parts, *args):
+        computed.extend(tuple(part[0]) for part in parts)
+        return real(group, parts, *args)
 
-    monkeypatch.setattr(_grid, "_run_chunk", run_chunk)
+    monkeypatch.setattr(_grid, "_run_chunks", run_chunks)
     return computed
 
 

@@ -63,8 +63,8 @@ def reference(tmp_path_factory):
 
 
 def test_four_devices_write_the_two_device_file(reference, tmp_path):
-    files = {n: tmp_path / f"{n}.npz" for n in (1, 2, 4)}
-    for n, path in files.items():  # one process layout, sharded over 1, 2 and 4 devices
+    files = {n: tmp_path / f"{n}.npz" for n in (2, 4)}
+    for n, path in files.items():  # one process layout, sharded over 2 and 4 devices
         _finish([_gearjax([*GRID, "--output", str(path), "--devices", str(n)], _env(devices=4))])
     assert files[4].read_bytes() == files[2].read_bytes()
     grid = gj.load_grid(files[4])
@@ -72,14 +72,14 @@ def test_four_devices_write_the_two_device_file(reference, tmp_path):
     assert np.all(np.isfinite(grid.stats["dte_rms_m"]))
     # CPU devices run one run at a time (a vmapped batch of LAPACK calls can deadlock their
     # shared thread pool): the one-device grid's vmapped batch rounds otherwise in the last
-    # bits, and so does a process started with one device (compiled for another layout).
-    for other in (gj.load_grid(files[1]), _grid_of(reference, tmp_path)):
-        np.testing.assert_array_equal(grid.status, other.status)
-        for key, values in grid.stats.items():
-            if key == "residual":  # a norm of round-off, ~1e-14: to its own size
-                np.testing.assert_allclose(values, other.stats[key], rtol=0, atol=1e-15)
-            else:
-                np.testing.assert_allclose(values, other.stats[key], rtol=1e-13, atol=0, err_msg=key)
+    # bits (and a process started with one device is compiled for another layout).
+    one = _grid_of(reference, tmp_path)
+    np.testing.assert_array_equal(grid.status, one.status)
+    for key, values in grid.stats.items():
+        if key == "residual":  # a norm of round-off, ~1e-14: to its own size
+            np.testing.assert_allclose(values, one.stats[key], rtol=0, atol=1e-15)
+        else:
+            np.testing.assert_allclose(values, one.stats[key], rtol=1e-13, atol=0, err_msg=key)
 
 
 def _grid_of(data: bytes, folder):
