@@ -976,11 +976,19 @@ def _response_curve_columns(curve) -> dict:
 
 
 def _response_curve(args) -> None:
-    from ._response_curve import response_curve
+    import warnings
+
+    from ._response_curve import UnresolvedContactWarning, response_curve
 
     start, stop = args.rpm
-    curve = response_curve(_load(args), start, stop, coupling=args.coupling, step=args.step,
-                           max_points=args.max_points, harmonics=args.harmonics)
+    system = _load(args)
+    with warnings.catch_warnings():  # said below as one line, not as a Python warning
+        warnings.simplefilter("ignore", UnresolvedContactWarning)
+        curve = response_curve(system, start, stop, coupling=args.coupling, step=args.step,
+                               max_points=args.max_points, harmonics=args.harmonics)
+    message = curve.resolution_warning(f"pair '{system.pairs[0].name}'")
+    if message:
+        sys.stderr.write(f"gearjax: warning: {message}\n")
     if args.output is not None:
         _write_csv(args, _response_curve_columns(curve))
     if args.plot is not None:

@@ -12,6 +12,7 @@ cores); the text table, the wiring of the options and the figure reuse it.
 """
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -374,3 +375,15 @@ def test_sweep_csv_of_a_train_names_each_backlash_pairs_columns():
     assert "dte_rms_stage_1_m" in columns and "mesh_frequency_stage2_hz" in columns
     both = _sweep_result([True, True], names=("a", "b")).csv_columns()
     assert {"separation_fraction", "separation_a_fraction", "separation_b_fraction"} <= set(both)
+
+
+def test_unresolved_kinks_are_one_warning_line(traced, model, monkeypatch):
+    """A curve whose time grid does not resolve the contact law's kinks: the command says so in
+    one line on stderr (not as a Python warning) and still gives its result."""
+    unresolved = dataclasses.replace(curve_of(traced["data"]), contact_smoothing_m=1e-8,
+                                     approach_step_m=1.25e-6, resolved=False)
+    monkeypatch.setattr(response_curve_module, "response_curve", lambda *a, **k: unresolved)
+    code, out, err = run("response-curve", model, "--rpm", "310:230", *SMOOTHING)
+    assert code == 0 and out.startswith(f"model: {model}")
+    assert err.count("\n") == 1 and err.startswith("gearjax: warning: pair '")
+    assert "not resolved with" in err and "at least 0.13 µm" in err
