@@ -127,7 +127,17 @@ def _pseudo_arclength(step: Callable, y, t, h: float, **newton):
     return _correct(step, predicted, t, predicted, **newton)
 
 
-def _at_fixed(step: Callable, y, mu: float, **newton):
+def scaled_newton_step(residual: Callable, scale: np.ndarray) -> Callable:
+    """The jitted ``_newton_step`` of ``residual(x, lam)`` in the scaled variables
+    y = (x, lam) / ``scale``, in which the continuation works."""
+
+    def scaled(y):
+        return residual(y[:-1] * scale[:-1], y[-1] * scale[-1]).astype(jnp.float64)
+
+    return jax.jit(functools.partial(_newton_step, scaled))
+
+
+def at_fixed(step: Callable, y, mu: float, **newton):
     """The corrector at fixed scaled λ = ``mu`` from y (border e_{n+1}); its tangent points
     towards increasing λ."""
     border = np.zeros(y.size)
@@ -154,7 +164,7 @@ def _clip(step: Callable, y, new, t_new, mu_end: float, **newton):
     tangent oriented as ``t_new``: the corrector at fixed λ from their linear interpolation;
     None when it fails."""
     theta = (mu_end - y[-1]) / (new[-1] - y[-1])
-    clipped, tangent, _ = _at_fixed(step, y + theta * (new - y), mu_end, **newton)
+    clipped, tangent, _ = at_fixed(step, y + theta * (new - y), mu_end, **newton)
     if clipped is None:
         return None
     return clipped, tangent if tangent @ t_new > 0 else -tangent
@@ -280,16 +290,12 @@ def trace(residual: Callable, x0, lam0: float, lam_end: float, *, x_scale, lam_s
         raise ModelError(f"residual(x0, lam0) has shape {getattr(out, 'shape', type(out).__name__)}; "
                          f"expected ({n},), that of x0")
     scale = np.append(x_scale, float(lam_scale))
-
-    def scaled(y):
-        return residual(y[:-1] * scale[:-1], y[-1] * scale[-1]).astype(jnp.float64)
-
-    newton_step = jax.jit(functools.partial(_newton_step, scaled))
+    newton_step = scaled_newton_step(residual, scale)
     newton = dict(tol=tol, newton_steps=newton_steps)
     mu_end = float(lam_end) / float(lam_scale)
     direction = math.copysign(1.0, float(lam_end) - float(lam0))
 
-    y, t, _ = _at_fixed(newton_step, np.append(x0, float(lam0)) / scale, float(lam0) / float(lam_scale),
+    y, t, _ = at_fixed(newton_step, np.append(x0, float(lam0)) / scale, float(lam0) / float(lam_scale),
                         **newton)
     if y is None:
         raise ContinuationError(f"the start does not converge to a solution at lam0 = {float(lam0):g}: "

@@ -27,7 +27,7 @@ import numpy as np
 
 from . import _backlash as backlash
 from . import _harmonic as harmonic
-from ._continuation import _at_fixed, _newton_step, trace
+from ._continuation import at_fixed, scaled_newton_step, trace
 from ._dynamics import reduce
 from ._simulate import Settings, plan
 from ._steady import at_speed
@@ -266,21 +266,17 @@ def _check_at(at, rpm_start, rpm_stop) -> np.ndarray:
 def _insert_crossings(residual, xs, lams, at, scale):
     """The traced points (x (points, n), rpm (points,)) with, between each two consecutive
     points on either side of a speed of ``at``, the point of the curve at that speed: the
-    continuation's corrector at fixed speed (``_continuation._at_fixed``) from the linear
+    continuation's corrector at fixed speed (``_continuation.at_fixed``) from the linear
     interpolation, in the continuation's scaled variables ``scale``. A corrector that fails
     (a crossing next to a fold, where the interpolation leaves the basin) adds nothing."""
-
-    def scaled(y):
-        return residual(y[:-1] * scale[:-1], y[-1] * scale[-1]).astype(jnp.float64)
-
-    step = jax.jit(functools.partial(_newton_step, scaled))
+    step = scaled_newton_step(residual, scale)
     out_x, out_lam = [xs[0]], [lams[0]]
     for k in range(1, len(lams)):
         a, b = lams[k - 1], lams[k]
         for speed in sorted((s for s in at if min(a, b) < s < max(a, b)), reverse=bool(b < a)):
             theta = (speed - a) / (b - a)
             y = np.append((1 - theta) * xs[k - 1] + theta * xs[k], speed) / scale
-            solved, _, _ = _at_fixed(step, y, speed / scale[-1], tol=1e-10, newton_steps=8)
+            solved, _, _ = at_fixed(step, y, speed / scale[-1], tol=1e-10, newton_steps=8)
             if solved is not None:
                 out_x.append(solved[:-1] * scale[:-1])
                 out_lam.append(float(speed))
