@@ -31,6 +31,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _backlash as backlash
+from . import _linalg as linalg
 from ._assembly import (
     assemble,
     bearing_skew,
@@ -349,9 +350,9 @@ def _residual_modes(system, mats, rest, rest_omega, bearings: bool = False):
     coeff = (rest.T @ directions) / rest_omega[:, None] ** 2
     gram = coeff.T @ coeff
     # Orthonormalise the coefficients (P may be rank-deficient), then diagonalise K.
-    w, v = jnp.linalg.eigh(gram)
+    w, v = linalg.eigh(gram)
     basis = coeff @ (v / jnp.sqrt(jnp.maximum(w, w[-1] * 1e-14)))
-    lam, q = jnp.linalg.eigh(basis.T @ (rest_omega[:, None] ** 2 * basis))
+    lam, q = linalg.eigh(basis.T @ (rest_omega[:, None] ** 2 * basis))
     return rest @ (basis @ q), jnp.sqrt(lam)
 
 
@@ -377,7 +378,7 @@ def _static_coefficients(flexible, omega, load, dofs, skew_block):
     p = flexible[dofs.reshape(-1)]  # (2B, nf)
     w = (p / omega**2) @ p.T
     small = jnp.eye(p.shape[0]) + w @ skew_block
-    correction = skew_block @ jnp.linalg.solve(small, p @ coeff)
+    correction = skew_block @ linalg.solve(small, p @ coeff)
     return coeff - (p.T @ correction) / omega**2
 
 
@@ -551,6 +552,6 @@ def _solve_small(a, b):
     if a.shape == (2, 2):
         det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
         return jnp.stack([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
-    return jnp.linalg.solve(a, b)
+    return linalg.solve(a, b)
 
 

@@ -9,11 +9,11 @@ Layout of a grid (``GridResult``, and the ``.npz`` file of ``GridResult.save``):
 - ``rpm``: the input-shaft speeds [rpm]; ``coupling``: "full", "simplified" or "both";
 - each statistic, shaped (n_axis_0, …, n_axis_{K-1}, n_rpm), and (…, n_rpm, 2) with a last
   [driving, driven] gear axis for ``loa_rms_m``/``oloa_rms_m``: ``dte_rms_m`` [m],
-  ``dte_pp_m`` [m], ``mesh_force_rms_n`` [N], ``mesh_force_min_n`` [N] and ``tension_fraction``
-  (the share of the period with the mesh force below 0: contact loss where > 0), ``loa_rms_m``
-  [m], ``oloa_rms_m`` [m] (docs/theory.md §10; RMS about the mean); for ``coupling="both"`` these are
-  the full model's, the simplified model's are ``simplified_<statistic>`` and
-  ``gamma_loa``/``gamma_oloa`` (Eq. 31) are added;
+  ``dte_pp_m`` [m], ``mesh_force_rms_n`` [N], ``dynamic_factor`` (docs/theory.md §10.3),
+  ``mesh_force_min_n`` [N] and ``tension_fraction`` (the share of the period with the mesh
+  force below 0: contact loss where > 0), ``loa_rms_m`` [m], ``oloa_rms_m`` [m] (docs/theory.md
+  §10; RMS about the mean); for ``coupling="both"`` these are the full model's, the
+  simplified model's are ``simplified_<statistic>`` and ``gamma_loa``/``gamma_oloa`` (Eq. 31) are added;
 - ``status`` (…, n_rpm): the worst result code of each point's run(s), 0 = success
   (statistics of failed points are NaN): a diffrax code for the time engine, 97 (unstable:
   a Floquet multiplier |μ| > 1) or 98 (not converged) for harmonic balance
@@ -48,6 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _distributed as distributed
+from . import _linalg as linalg
 from ._files import savez, write_atomic
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
@@ -68,7 +69,7 @@ from ._units import m_to_um, rpm_to_rad_per_s, unit
 from ._validation import IntegrationError, ModelError
 
 FORMAT = "gearjax-grid-1"
-STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "loa_rms_m", "oloa_rms_m")
+STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "dynamic_factor", "loa_rms_m", "oloa_rms_m")
 # The linear mesh's own limit: where the minimum is negative the teeth would separate.
 CONTACT = ("mesh_force_min_n", "tension_fraction")
 # The harmonic engine's measures of each point (not NaN-masked where the point failed).
@@ -95,30 +96,21 @@ def _batch(system, names, values, speeds, settings, run, couplings):
     return jax.vmap(one)(values, speeds)
 
 
-_batch_jit = jax.jit(_batch, static_argnums=(1, 4, 5, 6))
-
-
 @functools.partial(jax.jit, static_argnums=(1, 4, 5, 6, 7))
 def _batch_sharded(system, names, values, speeds, settings, run, couplings, devices):
-    """``_batch`` with one chunk on each of ``devices`` (``_distributed.sharded``).
+    """``_batch`` with one chunk on each of ``devices`` (``_distributed.sharded``)."""
+    return distributed.sharded(lambda design, v, w: _batch(design, names, v, w, settings, run, couplings),
+                               devices)(system, values, speeds)
 
-    On CPU devices each runs its chunk one run at a time: they share one thread pool, in
-    which jaxlib's batched LAPACK kernels (eig, eigh over a vmapped batch) wait for tasks of
-    their own, so that two devices running them at once can take every thread and wait for
-    ever (seen with 2 and 4 devices on 2 cores). One run at a time gives each kernel a batch
-    of one, which runs inline; the arithmetic around the kernels, no longer vectorised over a
-    batch, rounds otherwise than one device's vmapped batch in the last bits (a few 1e-15)."""
-    def chunk(design, v, w):
-        if devices[0].platform != "cpu":
-            return _batch(design, names, v, w, settings, run, couplings)
 
-        def one(run_values):
-            value, speed = run_values
-            return _batch(design, names, value[None], speed[None], settings, run, couplings)
-
-        return jax.tree.map(lambda a: a[:, 0], jax.lax.map(one, (v, w)))
-
-    return distributed.sharded(chunk, devices)(system, values, speeds)
+def _run_step(args, devices):
+    """A step's chunks, one on each device. CPU devices run their LAPACK calls one matrix at a
+    time (``_linalg``: a vmapped batch of them can deadlock the thread pool that CPU devices
+    share), on one device as on many, so that the grid is the same bit for bit on any count."""
+    if devices[0].platform != "cpu":
+        return _batch_sharded(*args, devices)
+    with linalg.one_at_a_time():
+        return _batch_sharded(*args, devices)
 
 
 @dataclass(frozen=True)
@@ -571,8 +563,7 @@ def _run_chunks(group, parts, size, grid, speeds, settings, couplings, devices) 
     names = tuple(grid[i].name for i in cont_index)
     args = (group.system, names, jnp.asarray(_design_values(grid, cont_index, padded[:, 0])),
             jnp.asarray(speeds[padded[:, 1]]), settings, group.run, couplings)
-    out = jax.device_get(_batch_jit(*args) if len(devices) == 1 else
-                         _batch_sharded(*args, tuple(devices)))
+    out = jax.device_get(_run_step(args, tuple(devices)))
     return [{k: np.asarray(v)[j * size: j * size + len(p)] for k, v in out.items()}
             for j, p in enumerate(parts)]
 

@@ -49,6 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _backlash as backlash
+from . import _linalg as linalg
 from ._dynamics import contact_state, eccentricity_mesh_error, has_backlash
 from ._excitation import eccentricity_force, eccentricity_mass_row, mesh_position
 from ._train import hunting_revolutions, mesh_rates
@@ -624,8 +625,8 @@ def _state_modes(stiffness, damping):
     it is not differentiated."""
     n = stiffness.shape[0]
     a = jnp.block([[jnp.zeros((n, n)), jnp.eye(n)], [-stiffness, -damping]])
-    s, v = jnp.linalg.eig(jax.lax.stop_gradient(a))
-    return v[:n], s, jnp.linalg.inv(v)[:, n:]
+    s, v = linalg.eig(a)
+    return v[:n], s, linalg.inv(v)[:, n:]
 
 
 RESTART = 30
@@ -889,7 +890,7 @@ def floquet_max(reduced, g: Grid, problem: Problem | None = None, x=None):
             return half[:, None] * m, None
 
         monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n, dtype=complex), kg)
-        largest.append(jnp.max(jnp.abs(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy)))))
+        largest.append(jnp.max(jnp.abs(linalg.eigvals(monodromy))))
     return jnp.max(jnp.stack(largest))
 
 
@@ -964,7 +965,7 @@ def contact_multipliers(problem: Problem, x):
 
         monodromy, _ = jax.lax.scan(step, jnp.eye(2 * n, dtype=complex),
                                     (stiffness - r.mean_kg[p], damping - r.mesh_damping[p]))
-        multipliers.append(jnp.linalg.eigvals(jax.lax.stop_gradient(monodromy)))
+        multipliers.append(linalg.eigvals(monodromy))
     return jnp.concatenate(multipliers)
 
 
@@ -994,10 +995,10 @@ def torus_statistics(problem: Problem, x, rows, static, window: dict):
     ``rows``, ``static``: ``_simulate.output_rows``. Per pair (pairs,): the DTE's RMS about
     the mean and its peak-to-peak over the grid; the mesh force −(kg δ − kg ē + c δ̇) with kg
     and ē evaluated exactly at the grid's mesh phases (not their band-limited series), its
-    RMS, mean and minimum and the fraction of the grid in tension; the gear centres' LOA and
+    RMS, mean, minimum and maximum and the fraction of the grid in tension; the gear centres' LOA and
     OLOA RMS (pairs, 2). The RMS of a band-limited series over the grid (four samples per
     retained order) is its Parseval sum; the force's are of the samples, as the time engine's
-    are of its. The extremes (peak-to-peak, minimum force) are of the grid's samples and of the
+    are of its. The extremes (peak-to-peak, minimum and maximum force) are of the grid's samples and of the
     ``window``'s histories (``pair_dte``, ``pair_mesh_force`` (time, pairs)) together: four
     samples of a shaft angle miss a peak that the window's many turns catch."""
     r, g = problem.reduced, problem.g
@@ -1034,6 +1035,7 @@ def torus_statistics(problem: Problem, x, rows, static, window: dict):
         "pair_mesh_force_rms_n": rms(force),
         "pair_mesh_force_mean_n": jnp.mean(force, axis=-1),
         "pair_mesh_force_min_n": jnp.min(both["pair_mesh_force"], axis=-1),
+        "pair_mesh_force_max_n": jnp.max(both["pair_mesh_force"], axis=-1),
         "pair_tension_fraction": jnp.mean(force < 0, axis=-1),
         "pair_loa_rms_m": rms(centres[:, :, 0]),
         "pair_oloa_rms_m": rms(centres[:, :, 1]),

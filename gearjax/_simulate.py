@@ -331,7 +331,7 @@ def torus_summary(torus: dict) -> dict:
     """The statistics keys of a train's torus statistics (``_harmonic.torus_statistics``):
     every pair's, and the first pair's under today's keys. JAX or NumPy values alike."""
     first = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n", "mesh_force_min_n",
-             "tension_fraction", "loa_rms_m", "oloa_rms_m")
+             "mesh_force_max_n", "tension_fraction", "loa_rms_m", "oloa_rms_m")
     out = {**torus, **{key: torus["pair_" + key][0] for key in first}}
     out["contact_loss"] = out["mesh_force_min_n"] < 0
     return out
@@ -603,6 +603,16 @@ def contact_statistics(force) -> dict:
     return {"mesh_force_min_n": low, "tension_fraction": tension, "contact_loss": low < 0}
 
 
+def dynamic_factor(peak, mean):
+    """The dynamic factor Kv = max F(t) / F_static of a mesh (docs/theory.md §10.3): the static
+    mesh force is the period's mean force, which in a periodic steady state carries the input
+    torque exactly (the accelerations and damping rates average to zero). NaN without load
+    (mean ≤ 0). NumPy or JAX values alike."""
+    xp = jnp if isinstance(peak, jax.Array) or isinstance(mean, jax.Array) else np
+    loaded = mean > 0
+    return xp.where(loaded, peak / xp.where(loaded, mean, 1.0), xp.nan)
+
+
 def _force_text(newton: float) -> str:
     return f"{newton / 1e3:.3g} kN" if abs(newton) >= 1e3 else f"{newton:.3g} N"
 
@@ -695,6 +705,9 @@ class Response:
 
     def summary(self) -> dict:
         summary = self._torus_summary() if self.statistics is not None else self._window_summary()
+        for entry in (summary, *summary["pairs"].values()):
+            entry["dynamic_factor"] = float(dynamic_factor(entry["mesh_force_max_n"],
+                                                           entry["mesh_force_mean_n"]))
         if self.contact is not None:
             summary.update({k: float(self.contact[k][0]) for k in CONTACT})
             for p, entry in enumerate(summary["pairs"].values()):
@@ -710,6 +723,7 @@ class Response:
             "oloa_rms_m": self.rms(self.oloa).tolist(),
             "mesh_force_rms_n": float(self.rms(self.mesh_force)),
             "mesh_force_mean_n": float(np.mean(self.mesh_force)),
+            "mesh_force_max_n": float(np.max(self.mesh_force)),
             **contact_statistics(self.mesh_force),
             "pairs": self.pair_summary(),
         }
@@ -717,7 +731,7 @@ class Response:
     def _torus_summary(self) -> dict:
         t = self.statistics
         keys = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n",
-                "mesh_force_min_n", "tension_fraction")
+                "mesh_force_min_n", "mesh_force_max_n", "tension_fraction")
         pairs = {name: {**{k: float(t["pair_" + k][p]) for k in keys},
                         **{k: np.asarray(t["pair_" + k][p]).tolist() for k in ("loa_rms_m", "oloa_rms_m")},
                         "mesh_frequency_hz": float(self.mesh_frequency_hz[p])}
@@ -742,6 +756,7 @@ class Response:
                        "mesh_force_rms_n": float(force_rms[p]),
                        "mesh_force_mean_n": float(force_mean[p]),
                        "mesh_force_min_n": contact[p]["mesh_force_min_n"],
+                       "mesh_force_max_n": float(np.max(self.pair_mesh_force[:, p])),
                        "tension_fraction": contact[p]["tension_fraction"],
                        "loa_rms_m": self.rms(self.pair_loa[:, p]).tolist(),
                        "oloa_rms_m": self.rms(self.pair_oloa[:, p]).tolist(),
@@ -770,7 +785,9 @@ class Response:
                  f"peak-to-peak {m_to_um(summary['dte_pp_m']):.4f} µm",
                  f"  mesh force                mean {summary['mesh_force_mean_n']:.2f} N, "
                  f"RMS {summary['mesh_force_rms_n']:.3f} N, min {summary['mesh_force_min_n']:.2f} N "
-                 f"({100 * summary['tension_fraction']:.1f} % of the period in tension)"]
+                 f"({100 * summary['tension_fraction']:.1f} % of the period in tension), "
+                 f"max {summary['mesh_force_max_n']:.2f} N",
+                 f"  dynamic factor            Kv {summary['dynamic_factor']:.4f} (max / static mesh force)"]
         if "separation_fraction" in summary:  # a mesh with backlash
             lines.append(f"  contact (backlash)        {100 * summary['separation_fraction']:.1f} % of the "
                          f"period apart, {100 * summary['back_contact_fraction']:.1f} % on the back "

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._model import System
-from ._simulate import CONTACT, Plan, Settings, contact_statistics, solve, torus_summary
+from ._simulate import CONTACT, Plan, Settings, contact_statistics, dynamic_factor, solve, torus_summary
 
 
 def _rms(x):
@@ -39,6 +39,7 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
         "pair_mesh_force_rms_n": _rms(out["pair_mesh_force"]),
         "pair_mesh_force_mean_n": jnp.mean(out["pair_mesh_force"], axis=0),
         "pair_mesh_force_min_n": jnp.min(out["pair_mesh_force"], axis=0),
+        "pair_mesh_force_max_n": jnp.max(out["pair_mesh_force"], axis=0),
         "pair_tension_fraction": jnp.mean(out["pair_mesh_force"] < 0, axis=0),
         "pair_loa_rms_m": _rms(out["pair_loa"]),  # (pairs, 2 gears), each in its pair's frame
         "pair_oloa_rms_m": _rms(out["pair_oloa"]),
@@ -51,7 +52,11 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
         **{k: out[k] for k in (*CONTACT, *("pair_" + c for c in CONTACT)) if k in out},
     }
     # a train's harmonic balance: over the torus, not a window of its long period
-    return {**stats, **torus_summary(out["torus"])} if "torus" in out else stats
+    stats = {**stats, **torus_summary(out["torus"])} if "torus" in out else stats
+    kv = dynamic_factor(stats["pair_mesh_force_max_n"], stats["pair_mesh_force_mean_n"])
+    return {**stats, "pair_dynamic_factor": kv, "dynamic_factor": kv[0],
+            "mesh_force_max_n": stats["pair_mesh_force_max_n"][0]}
+
 
 
 HARMONIC = ("harmonics", "residual", "floquet_max", "tail_energy", "fold_margin")

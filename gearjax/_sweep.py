@@ -37,9 +37,10 @@ from ._validation import ModelError
 SOLVER = ("floquet_max", "residual")
 """The harmonic engine's measures that a sweep's CSV and a grid keep per point."""
 
-PAIR_STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n")
+PAIR_STATISTICS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n", "mesh_force_max_n")
 """Every pair's statistics (``_steady.statistics``: ``pair_`` + each, (speeds, pairs)); the
-first pair's also sit under the plain keys."""
+first pair's also sit under the plain keys. Each pair's ``dynamic_factor`` (a ratio, no unit)
+joins them in JSON and, as ``dynamic_factor_<name>``, in CSV."""
 
 PER_PAIR = "pair_"
 """The prefix of the per-pair arrays of the statistics; JSON regroups them under "pairs"."""
@@ -69,7 +70,7 @@ def pair_lists(stats: dict, names, mesh_hz) -> dict:
     out = {}
     for p, name in enumerate(names):
         entry = {key: np.asarray(stats[PER_PAIR + key])[:, p].tolist() for key in
-                 (*PAIR_STATISTICS, *CONTACT) if PER_PAIR + key in stats}
+                 (*PAIR_STATISTICS, "dynamic_factor", *CONTACT) if PER_PAIR + key in stats}
         if mesh_hz is not None:
             entry["mesh_frequency_hz"] = np.asarray(mesh_hz)[:, p].tolist()
         out[name] = entry
@@ -198,11 +199,11 @@ class SweepResult:
 
     def table(self, model: str) -> str:
         """The text ``gearjax sweep`` prints: a row per speed, the DTE and the driving gear's
-        OLOA in µm, and Γ of Eq. 31 for ``coupling="both"``."""
+        OLOA in µm, and Γ of Eq. 31 in % for ``coupling="both"``."""
         out = self.to_json()
         head = f"{'speed [rpm]':>11} {'DTE RMS [µm]':>13} {'DTE p-p [µm]':>13} {'OLOA1 RMS [µm]':>15}"
         if self.gamma_loa is not None:
-            head += f" {'Γ LOA 1':>10} {'Γ OLOA 1':>10}"
+            head += f" {'Γ LOA 1 [%]':>12} {'Γ OLOA 1 [%]':>12}"
         pairs = out.get("pairs", {}) if self.is_train else {}
         width = {name: max(13, len(name) + 13) for name in pairs}
         for name in pairs:
@@ -219,7 +220,7 @@ class SweepResult:
             line = (f"{r:>11.1f} {m_to_um(out['dte_rms_m'][i]):>13.4f} {m_to_um(out['dte_pp_m'][i]):>13.4f} "
                     f"{m_to_um(out['oloa_rms_m'][i][0]):>15.6f}")
             if self.gamma_loa is not None:
-                line += f" {self.gamma_loa[i, 0]:>10.2e} {self.gamma_oloa[i, 0]:>10.2e}"
+                line += f" {100 * self.gamma_loa[i, 0]:>12.3g} {100 * self.gamma_oloa[i, 0]:>12.3g}"
             for name, entry in pairs.items():
                 line += f" {m_to_um(entry['dte_rms_m'][i]):>{width[name]}.4f}"
             lines.append(line)
@@ -232,7 +233,8 @@ class SweepResult:
         """A CSV column per statistic (per gear for LOA/OLOA and Γ), named with its SI unit."""
         out = self.to_json()
         columns = {"rpm": self.rpm}
-        for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n", "tension_fraction"):
+        for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n", "mesh_force_max_n",
+                    "dynamic_factor", "tension_fraction"):
             columns[key] = out[key]
         columns.update(self.contact_columns())
         for key in SOLVER:
@@ -261,9 +263,10 @@ class SweepResult:
 
     def pair_columns(self) -> dict:
         """Per pair of a train, a CSV column per statistic: ``dte_rms_<name>_m``,
-        ``dte_pp_<name>_m``, ``mesh_force_rms_<name>_n``, ``mesh_force_mean_<name>_n`` and
-        ``mesh_frequency_<name>_hz`` (names as ``column_names`` makes them), and for a pair with
-        backlash ``separation_<name>_fraction``, ``back_contact_<name>_fraction`` and
+        ``dte_pp_<name>_m``, ``mesh_force_rms_<name>_n``, ``mesh_force_mean_<name>_n``,
+        ``mesh_force_max_<name>_n``, ``dynamic_factor_<name>`` and ``mesh_frequency_<name>_hz``
+        (names as ``column_names`` makes them), and for a pair with backlash
+        ``separation_<name>_fraction``, ``back_contact_<name>_fraction`` and
         ``impacts_<name>_per_revolution`` (``CONTACT_COLUMNS``)."""
         columns = {}
         contact = self._contact()
@@ -271,6 +274,7 @@ class SweepResult:
             for key in PAIR_STATISTICS:
                 quantity, unit = key.rsplit("_", 1)
                 columns[f"{quantity}_{stem}_{unit}"] = np.asarray(self.stats[PER_PAIR + key])[:, p]
+            columns[f"dynamic_factor_{stem}"] = np.asarray(self.stats[PER_PAIR + "dynamic_factor"])[:, p]
             if self.mesh_frequency_hz is not None:
                 columns[f"mesh_frequency_{stem}_hz"] = np.asarray(self.mesh_frequency_hz)[:, p]
             for key, values in contact.items():

@@ -313,7 +313,8 @@ def test_sweep_direction_follows_a_branch(directed, traced):
 
 # ------------------------------------------------------------------------ sweep --output
 
-SWEEP_HEADER = ("rpm,dte_rms_m,dte_pp_m,mesh_force_rms_n,mesh_force_min_n,tension_fraction,"
+SWEEP_HEADER = ("rpm,dte_rms_m,dte_pp_m,mesh_force_rms_n,mesh_force_min_n,mesh_force_max_n,dynamic_factor,"
+                "tension_fraction,"
                 "separation_fraction,back_contact_fraction,impacts_per_revolution,loa_rms_driving_m,"
                 "loa_rms_driven_m,oloa_rms_driving_m,oloa_rms_driven_m")
 
@@ -345,9 +346,11 @@ def _sweep_result(contact, names=("pair",)):
 
     speeds, pairs = 2, len(names)
     stats = {key: np.full(speeds, 1.0) for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n",
-                                                   "mesh_force_min_n", "tension_fraction")}
+                                                   "mesh_force_min_n", "mesh_force_max_n",
+                                                   "dynamic_factor", "tension_fraction")}
     stats.update(loa_rms_m=np.ones((speeds, 2)), oloa_rms_m=np.ones((speeds, 2)))
-    for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n"):
+    for key in ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n", "mesh_force_max_n",
+                "dynamic_factor"):
         stats["pair_" + key] = np.ones((speeds, pairs))
     if contact is not None:
         for k, key in enumerate(CONTACT):

@@ -57,6 +57,17 @@ def test_static_deflection_matches_static_solve_and_rigid_closed_form():
     assert np.mean(response.mesh_force) == pytest.approx(torque / rb1, rel=2e-3)
 
 
+def _rayleigh_damping(M, K, z):
+    """C = a M + b K with ratio z in the first two flexible modes, as the engine builds it."""
+    lam = np.linalg.eigvalsh(np.linalg.solve(np.linalg.cholesky(M), np.linalg.solve(
+        np.linalg.cholesky(M), K).T))
+    n_rigid = int(np.sum(lam < 1e-10 * lam.max()))
+    w = np.sqrt(lam[n_rigid:n_rigid + 2])
+    a, b = 2 * w[0] * w[1] * (z * w[1] - z * w[0]) / (w[1] ** 2 - w[0] ** 2), \
+        2 * (z * w[1] - z * w[0]) / (w[1] ** 2 - w[0] ** 2)
+    return a * M + b * K
+
+
 def test_transmission_error_response_matches_frequency_response():
     """Constant kg, a harmonic ē at the mesh frequency: the DTE amplitude equals
     |V0ᵀ (K − ω²M + iωC + iG)⁻¹ V0| kg A from a direct complex solve of the full model."""
@@ -65,15 +76,7 @@ def test_transmission_error_response_matches_frequency_response():
     response = simulate(system, periods=2, method="time")
     mats = gj.assemble(system)
     M, K = np.asarray(mats.mass), np.asarray(mats.total_stiffness())
-    lam, phi = np.linalg.eigh(np.linalg.solve(np.linalg.cholesky(M), np.linalg.solve(
-        np.linalg.cholesky(M), K).T))
-    n_rigid = int(np.sum(lam < 1e-10 * lam.max()))
-    # Rayleigh coefficients from the first two flexible modes, as the engine does.
-    w = np.sqrt(lam[n_rigid:n_rigid + 2])
-    z = 0.03
-    a, b = 2 * w[0] * w[1] * (z * w[1] - z * w[0]) / (w[1] ** 2 - w[0] ** 2), \
-        2 * (z * w[1] - z * w[0]) / (w[1] ** 2 - w[0] ** 2)
-    C = a * M + b * K
+    C = _rayleigh_damping(M, K, 0.03)
     G = np.asarray(mats.gyroscopic)
     omega_m = 30 * 2400 * np.pi / 30
     v0 = np.asarray(mats.mesh_vectors[0])
@@ -213,3 +216,28 @@ def test_torque_override_scales_mean_mesh_force():
     low = simulate(eqx.tree_at(lambda s: s.torque, system, jnp.asarray(10.0)))
     high = simulate(system, torque=30.0)
     assert np.mean(high.mesh_force) == pytest.approx(3 * np.mean(low.mesh_force), rel=1e-3)
+
+
+def test_dynamic_factor_matches_frequency_response():
+    """Constant kg, torque T1 and a harmonic ē: the mesh force is T1/Rb1 (torque balance) plus
+    −kg·(D − A) e^{iωt}, D = V0ᵀ (K − ω²M + iωC + iG)⁻¹ V0 kg A, so Kv = 1 + kg |D − A| Rb1/T1;
+    at a low speed the mesh force is static and Kv = 1."""
+    amplitude, torque = 5e-6, 100.0
+    for rpm, expected in ((2400.0, None), (60.0, 1.0)):
+        system = pair_system(ef=amplitude, torque=torque, rpm=rpm)
+        summary = simulate(system).summary()
+        rb1 = float(gj.pair_geometry(system.pairs[0], 1).base_radii[0])
+        assert summary["mesh_force_mean_n"] == pytest.approx(torque / rb1, rel=1e-9)
+        if expected is None:
+            mats = gj.assemble(system)
+            M, K, G = (np.asarray(a) for a in (mats.mass, mats.total_stiffness(), mats.gyroscopic))
+            C = _rayleigh_damping(M, K, 0.03)
+            omega_m = 30 * rpm * np.pi / 30
+            v0 = np.asarray(mats.mesh_vectors[0])
+            kg = float(mats.mean_mesh_stiffness[0])
+            x = np.linalg.lstsq(K - omega_m**2 * M + 1j * omega_m * (C + G), v0 * kg * amplitude,
+                                rcond=None)[0]
+            expected = 1 + kg * abs(v0 @ x - amplitude) * rb1 / torque
+            assert expected > 1.05  # a dynamic force of 9 % of the static one
+        assert summary["dynamic_factor"] == pytest.approx(expected, rel=1e-3)
+        assert summary["mesh_force_max_n"] == pytest.approx(expected * torque / rb1, rel=1e-3)

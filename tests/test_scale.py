@@ -62,17 +62,16 @@ def reference(tmp_path_factory):
     return path.read_bytes()
 
 
-def test_four_devices_write_the_two_device_file(reference, tmp_path):
-    files = {n: tmp_path / f"{n}.npz" for n in (2, 4)}
-    for n, path in files.items():  # one process layout, sharded over 2 and 4 devices
+def test_four_devices_write_the_one_device_file(reference, tmp_path):
+    files = {n: tmp_path / f"{n}.npz" for n in (1, 4)}
+    for n, path in files.items():  # one process of four CPU devices, sharded over 1 and 4
         _finish([_gearjax([*GRID, "--output", str(path), "--devices", str(n)], _env(devices=4))])
-    assert files[4].read_bytes() == files[2].read_bytes()
+    assert files[4].read_bytes() == files[1].read_bytes()
     grid = gj.load_grid(files[4])
     assert grid.shape == (2, 2, 2) and not np.any(grid.status)
     assert np.all(np.isfinite(grid.stats["dte_rms_m"]))
-    # CPU devices run one run at a time (a vmapped batch of LAPACK calls can deadlock their
-    # shared thread pool): the one-device grid's vmapped batch rounds otherwise in the last
-    # bits (and a process started with one device is compiled for another layout).
+    # a process started with one CPU device splits XLA's threads otherwise (its sums round
+    # otherwise in the last bits), whatever the sharding
     one = _grid_of(reference, tmp_path)
     np.testing.assert_array_equal(grid.status, one.status)
     for key, values in grid.stats.items():
