@@ -32,6 +32,7 @@ import csv
 import dataclasses
 import functools
 import math
+import sys
 from dataclasses import dataclass
 
 import jax
@@ -42,6 +43,7 @@ from ._bounds import box
 from ._files import read_text
 from ._minimise import minimise
 from ._overrides import apply_overrides
+from ._progress import Progress
 from ._simulate import _driving_speed, check_status, solve
 from ._steady import at_speed, steady_state
 from ._study import check_speeds, pair_index, pair_statistic, study
@@ -357,7 +359,7 @@ def _normalised_loss(evaluate, b, norm: float):
 
 def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | None = None,
         starts: int = 4, steps: int = 50, coupling: str = "full", pair: str | None = None,
-        **options) -> FitResult:
+        progress: bool | None = None, **options) -> FitResult:
     """Fit ``names`` (continuous parameters, in the unit of each name) to ``measurement``.
 
     **Arguments**
@@ -370,6 +372,8 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
       5–15 that a 2-parameter fit takes, leaves room for fits of more parameters.
     - ``pair``: the mesh whose DTE was measured, by name (None: the first pair): a history
       is fitted by that pair's ``pair_dte``, per-speed data by its statistic.
+    - ``progress``: a bar on stderr over the starts with the best loss (default: when stderr
+      is a terminal).
     - ``coupling`` and further keywords go to ``Settings`` (``cutoff_hz``, ``rtol``, …).
 
     Raises ``ModelError`` for bad input before anything is compiled and
@@ -429,20 +433,22 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
 
     n = len(measurement.points)
     outcomes, best = [], None
-    for x0 in starting_points(names, nominal, bounds, starts):
-        b = _free_angle_scale(names, box(names, x0, bounds))
-        # The adaptive solve scatters the loss by ~1e-4 of it at rtol = 1e-5 (yu2017, 800
-        # points) and by ~rtol² near 0: differences below that are noise, not progress.
-        minimum = minimise(_normalised_loss(evaluate, b, n * scale), b.to_z(b.start), steps=steps,
-                           method="lbfgs", noise=10 * s.settings.rtol, floor=s.settings.rtol ** 2)
-        if minimum is None:
-            check_status(1, f"the start {dict(zip(names, x0.tolist()))}")
-        x = _wrap_phases(names, minimum.aux[0], bounds)
-        outcomes.append({"start": dict(zip(names, map(float, x0))),
-                         "estimate": dict(zip(names, map(float, x))), "loss": minimum.loss,
-                         "iterations": minimum.iterations, "evaluations": minimum.evaluations})
-        if best is None or minimum.loss < best.loss:
-            best = minimum
+    with Progress(starts, sys.stderr.isatty() if progress is None else progress, "starts") as bar:
+        for x0 in starting_points(names, nominal, bounds, starts):
+            b = _free_angle_scale(names, box(names, x0, bounds))
+            # The adaptive solve scatters the loss by ~1e-4 of it at rtol = 1e-5 (yu2017, 800
+            # points) and by ~rtol² near 0: differences below that are noise, not progress.
+            minimum = minimise(_normalised_loss(evaluate, b, n * scale), b.to_z(b.start), steps=steps,
+                               method="lbfgs", noise=10 * s.settings.rtol, floor=s.settings.rtol ** 2)
+            if minimum is None:
+                check_status(1, f"the start {dict(zip(names, x0.tolist()))}")
+            x = _wrap_phases(names, minimum.aux[0], bounds)
+            outcomes.append({"start": dict(zip(names, map(float, x0))),
+                             "estimate": dict(zip(names, map(float, x))), "loss": minimum.loss,
+                             "iterations": minimum.iterations, "evaluations": minimum.evaluations})
+            if best is None or minimum.loss < best.loss:
+                best = minimum
+            bar.advance(loss=f"{best.loss:.4g}")
     x, (_, jac, fitted) = _wrap_phases(names, best.aux[0], bounds), best.aux[1]
     sse = best.loss * n * scale
     dof = n - p - offset

@@ -26,6 +26,7 @@ import numpy as np
 from ._bounds import box
 from ._minimise import minimise
 from ._overrides import apply_overrides, parameter
+from ._progress import Progress
 from ._simulate import check_status
 from ._study import RESPONSES, _reduce, check_names, check_speeds, pair_index, pair_statistic, study
 from ._sweep import SweepResult, sweep
@@ -146,12 +147,6 @@ def display_scale(unit: str) -> tuple[float, str]:
     return (1e6, "µm") if unit == "m" else (1.0, unit)
 
 
-def _progress(step, value, enabled):
-    if enabled:
-        sys.stderr.write(f"\r  step {step}: objective {value:.6g}")
-        sys.stderr.flush()
-
-
 def descend(value_and_grad, z0, *, steps: int, learning_rate: float, tol: float, progress=False):
     """adam (``_minimise.minimise``) on ``value_and_grad(z) → ((value, status), dvalue/dz)``
     from ``z0``.
@@ -170,10 +165,9 @@ def descend(value_and_grad, z0, *, steps: int, learning_rate: float, tol: float,
             raise IntegrationError(f"optimisation step {k}: the gradient is not finite ({grad.tolist()})")
         return float(value), grad, None
 
-    minimum = minimise(evaluate, z0, steps=steps, method="adam", learning_rate=learning_rate, tol=tol,
-                       on_step=lambda k, value: _progress(k, value, progress))
-    if progress:
-        sys.stderr.write("\n")
+    with Progress(steps + 1, progress, "steps") as bar:
+        minimum = minimise(evaluate, z0, steps=steps, method="adam", learning_rate=learning_rate,
+                           tol=tol, on_step=lambda k, value: bar.advance(objective=f"{value:.6g}"))
     return minimum.path
 
 

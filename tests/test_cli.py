@@ -195,3 +195,20 @@ def test_progress_shows_count_rate_and_time_left(capsys):
     with Progress(3, False, "runs") as bar:
         bar.advance(3)
     assert capsys.readouterr().err == ""  # disabled: nothing (piped --json)
+
+
+def test_progress_says_compiling_until_the_first_item_and_shows_values(capsys):
+    from gearjax._progress import Progress, status
+
+    with Progress(2, True, "steps") as bar:
+        bar.advance(objective="0.5")
+        bar.advance(objective="0.25")
+    frames = capsys.readouterr().err.split("\r")
+    assert "compiling" in frames[1] and "0/2" in frames[1]  # the bar's first frame
+    assert "compiling" not in frames[-1] and "2/2" in frames[-1] and "objective=0.25" in frames[-1]
+    with status("simulate", True):
+        assert capsys.readouterr().err == "gearjax simulate: compiling and solving…"
+    assert capsys.readouterr().err == "\r\033[K"  # erased when done
+    with status("simulate", False):
+        pass
+    assert capsys.readouterr().err == ""
