@@ -16,12 +16,19 @@ symmetric, and nothing is symmetrised: stage 1 takes K's symmetric part, and sta
 becomes the damped non-symmetric problem η̈ + Φᵀ(C + G)Φ η̇ + (Λ + ΦᵀKskewΦ) η = 0
 (``damped_modes``, a general eigen solve on concrete values) with complex eigenvalues
 s = −σ ± iω_d: frequencies ω_d/2π and damping ratios −Re s/|s|. C is the bearings'
-damping; the Rayleigh and mesh damping of docs/theory.md §9.4 belong to the time-domain
-model and stay out of both paths. Which path is decided from the concrete values
+damping; the Rayleigh and mesh damping of docs/theory.md §9.4 enter only when asked for
+(``modal(..., damping=True)``, below). Which path is decided from the concrete values
 (``_assembly.is_symmetric``); symmetric systems take the undamped path unchanged.
 
 A Campbell diagram lists its excitation lines (``excitations``): 1× and 2× every pair's mesh
 frequency and 1× every shaft's speed, each from the gear ratios (docs/theory.md §10.1, §14).
+Its branches are tracked by mode shape (the MAC between successive speeds), so that crossing
+branches cross instead of swapping, and their crossings with the lines are the critical speeds
+(``critical_speeds``).
+
+``modal(..., damping=True)`` solves the damped gyroscopic system with the dynamics' damping
+model (Rayleigh or mesh dampers, plus the bearings; docs/theory.md §9.4, §9.7) through the same
+``damped_modes``: damping ratios and logarithmic decrements per mode at the running speed.
 
 Labels (lateral LOA/OLOA and shaft, torsional, axial, coupled
 lateral-torsional, forward/backward whirl) come from each mode's kinetic
@@ -30,6 +37,7 @@ energy distribution in the first pair's U-V-W frame.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import equinox as eqx
@@ -101,12 +109,12 @@ def mass_normalised_modes(mass, stiffness):
     return lam, solve_triangular(chol.T, psi, lower=False)
 
 
-def gyroscopic_modes(lam, phi, gyroscopic):
-    """Whirl frequencies ω ≥ 0 [rad/s] (ascending, q of them) and complex mode shapes.
+def gyroscopic_amplitudes(lam, phi, gyroscopic):
+    """Whirl frequencies ω ≥ 0 [rad/s] (ascending, q of them) and the modal amplitudes η̂.
 
     Solves η̈ + g η̇ + Λ η = 0, g = Φᵀ G Φ, through the Hermitian matrix −i·A of
     the skew-symmetric state matrix A = [[0, Λ^½], [−Λ^½, −g]]; for an
-    eigenvalue iω the modal amplitude is η̂ = z₂/(iω) and the shape u = Φ η̂.
+    eigenvalue iω the modal amplitude is η̂ = z₂/(iω).
     """
     q = lam.shape[0]
     # The double where keeps grad finite: sqrt'(0) = inf at the rigid-body modes
@@ -117,8 +125,18 @@ def gyroscopic_modes(lam, phi, gyroscopic):
     state = jnp.block([[jnp.zeros((q, q)), jnp.diag(root)], [-jnp.diag(root), -g]])
     mu, z = jnp.linalg.eigh(-1j * state)
     omega, z = mu[q:], z[:, q:]  # the non-negative half of the ± pairs
-    eta = z[q:] / (1j * jnp.where(omega > 0, omega, 1.0))
+    return omega, z[q:] / (1j * jnp.where(omega > 0, omega, 1.0))
+
+
+def gyroscopic_modes(lam, phi, gyroscopic):
+    """Whirl frequencies ω [rad/s] and complex mode shapes u = Φ η̂ (``gyroscopic_amplitudes``)."""
+    omega, eta = gyroscopic_amplitudes(lam, phi, gyroscopic)
     return omega, phi @ eta
+
+
+RESONANCE_LIMIT = 1 / np.sqrt(2)
+"""From ζ = 1/√2 a mode's frequency response has no peak: such modes (Rayleigh's b·K
+overdamps the highest ones) are listed after the resonant ones."""
 
 
 def damped_modes(lam, phi, n_rigid: int, gyroscopic, damping, dofs, skew):
@@ -132,11 +150,12 @@ def damped_modes(lam, phi, n_rigid: int, gyroscopic, damping, dofs, skew):
 
     solved in the first-order state z = (Λ^½ η, η̇) with a general (non-Hermitian) eigen
     solve: eigenvalues s = −σ ± iω_d. One of each conjugate pair is kept (Im s ≥ 0; an
-    overdamped mode's real pair gives one, at ω_d = 0). The rigid-body modes stay apart,
+    overdamped mode's real pair gives one, at ω_d = 0). Ascending in ω_d, except that the
+    modes of ζ ≥ ``RESONANCE_LIMIT`` come last, ascending in |s|. The rigid-body modes stay apart,
     exact when C, G and the cross terms do not couple them (docs/theory.md §9.5: a bearing
     with cross terms also has kxx, kyy > 0, so a rigid mode has no x, y there).
 
-    Returns (ω_d [rad/s], ascending; damping ratios −Re s/|s|; shapes Φf η̂ (q, n); s).
+    Returns (ω_d [rad/s]; damping ratios −Re s/|s|; shapes Φf η̂ (q, n); s).
     """
     lam, phi = np.asarray(lam, float), np.asarray(phi, float)
     flex, lam_f = phi[:, n_rigid:], lam[n_rigid:]
@@ -153,22 +172,49 @@ def damped_modes(lam, phi, n_rigid: int, gyroscopic, damping, dofs, skew):
     s, z = np.linalg.eig(state)
     keep = np.argsort(-s.imag, kind="stable")[:n]
     s, z = s[keep], z[:, keep]
-    order = np.argsort(np.abs(s.imag), kind="stable")
-    s, z = s[order], z[:, order]
-    eta = z[:n] / scale[:, None]
     zeta = -s.real / np.where(np.abs(s) > 0, np.abs(s), 1.0)
+    # the modes without a resonance peak after the others, by |s| (Rayleigh's b·K overdamps
+    # the highest modes, whose slow roots would otherwise head the list at ω_d ≈ 0)
+    peakless = zeta >= RESONANCE_LIMIT
+    order = np.lexsort((np.where(peakless, np.abs(s), np.abs(s.imag)), peakless))
+    s, z, zeta = s[order], z[:, order], zeta[order]
+    eta = z[:n] / scale[:, None]
     return np.abs(s.imag), zeta, flex @ eta, s
 
 
-def _cross_coupled_modes(system, mats):
-    """Symmetric part's (λ, Φ), rigid count and ``damped_modes`` of an assembled system."""
+def model_damping(system, mats, stiffness, lam, n_rigid: int) -> np.ndarray:
+    """The dynamics' viscous damping C [N·s/m] (docs/theory.md §9.4), from concrete values: the
+    bearings' Cb plus either Rayleigh a·M + b·K̄ (Eq. 23, a and b of Eq. 24 fitted to the
+    flexible ω = √λ of ``stiffness`` K̄, its symmetric part, as the dynamics do) or one mesh
+    damper c·V0·V0ᵀ per pair. Projected on the flexible modes it is D − ΦᵀGΦ of §9.7."""
+    from ._dynamics import _mesh_damper, _rayleigh  # _dynamics imports this module
+    from ._validation import ModelError
+
+    c = np.array(mats.bearing_damping, float)
+    if system.damping.model != "rayleigh":
+        for pair, v, kg in zip(system.pairs, np.asarray(mats.mesh_vectors), mats.mean_mesh_stiffness):
+            c += float(_mesh_damper(system, pair, kg)) * np.outer(v, v)
+        return c
+    flexible = np.sqrt(np.clip(np.asarray(lam)[n_rigid:], 0.0, None))
+    if len(flexible) < max(system.damping.modes):
+        raise ModelError(f"damping.modes = {system.damping.modes}: the system has only "
+                         f"{len(flexible)} flexible modes; valid range: 1 to {len(flexible)}")
+    a, b = (float(x) for x in _rayleigh(system, flexible))
+    return c + a * np.asarray(mats.mass, float) + b * np.asarray(stiffness, float)
+
+
+def _cross_coupled_modes(system, mats, model: bool = False):
+    """Symmetric part's (λ, Φ), rigid count and ``damped_modes`` of an assembled system, with
+    the bearings' damping, or with ``model`` the dynamics' (``model_damping``)."""
     dofs = bearing_xy_dofs(system)
     skew, _ = bearing_skew(system)
-    lam, phi = mass_normalised_modes(mats.mass, without_skew(mats.total_stiffness(), dofs, skew))
+    stiffness = without_skew(mats.total_stiffness(), dofs, skew)
+    lam, phi = mass_normalised_modes(mats.mass, stiffness)
     lam, phi = np.asarray(lam), np.asarray(phi)
     n_rigid = structural_rigid_count(system, mats, lam)
-    omega, zeta, shapes, s = damped_modes(lam, phi, n_rigid, mats.gyroscopic, mats.bearing_damping,
-                                          dofs, skew)
+    damping = (model_damping(system, mats, stiffness, lam, n_rigid) if model
+               else mats.bearing_damping)
+    omega, zeta, shapes, s = damped_modes(lam, phi, n_rigid, mats.gyroscopic, damping, dofs, skew)
     return lam, phi, n_rigid, omega, zeta, shapes, s
 
 
@@ -338,18 +384,78 @@ def structural_rigid_count(system, mats, lam) -> int:
     return checked_rigid_count(lam, modes.count)
 
 
+def log_decrement(zeta):
+    """Logarithmic decrement δ = ln(x_k/x_{k+1}) = 2πζ/√(1 − ζ²) of a mode with damping ratio
+    ζ = −Re λ/|λ| (λ = −ζωn ± iωd): negative for a growing mode, inf from ζ ≥ 1 (overdamped,
+    no oscillation to decrement)."""
+    zeta = np.asarray(zeta, float)
+    under = zeta < 1.0
+    return np.where(under, 2 * np.pi * zeta / np.sqrt(np.where(under, 1.0 - zeta**2, 1.0)), np.inf)
+
+
+@dataclass(frozen=True)
+class ShaftShape:
+    """One shaft's part of the mode shapes, as drawn: ``position_mm`` the nodes' axial
+    positions [mm]; ``x``, ``y`` the lateral and ``theta_z`` the torsional displacement (modes
+    × nodes), each direction at the phase of its own largest value (so that a whirling mode's
+    x and y both show its shape), lateral and torsion each scaled to a largest value of 1 over
+    all shafts (dimensionless); ``gears_mm``, ``bearings_mm`` where its disks and bearings sit."""
+
+    name: str
+    position_mm: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta_z: np.ndarray
+    gears_mm: tuple[float, ...]
+    bearings_mm: tuple[float, ...]
+
+    def to_json(self) -> dict:
+        return {"position_mm": self.position_mm.tolist(), "x_normalised": self.x.tolist(),
+                "y_normalised": self.y.tolist(), "theta_z_normalised": self.theta_z.tolist(),
+                "gears_mm": list(self.gears_mm), "bearings_mm": list(self.bearings_mm)}
+
+
+def _peak_phase(u):
+    """Re(u·e^{−i·arg u_peak}) per mode (columns of ``u``, nodes × modes)."""
+    peak = u[np.argmax(np.abs(u), axis=0), np.arange(u.shape[1])]
+    return np.real(u * np.exp(-1j * np.angle(peak)))
+
+
+def shaft_shapes(system, shapes) -> tuple[ShaftShape, ...]:
+    """The modal displacements (q, n) of ``shapes`` along each shaft (``ShaftShape``)."""
+    nodes = np.asarray(shapes).reshape(-1, 6, np.shape(shapes)[-1])
+    x, y, torsion = (_peak_phase(nodes[:, k]) for k in (0, 1, 5))
+    scale_lateral = np.maximum(np.max(np.abs(np.concatenate([x, y])), axis=0), 1e-300)
+    scale_torsion = np.maximum(np.max(np.abs(torsion), axis=0), 1e-300)
+    offsets = system.node_offsets()
+    out = []
+    for j, shaft in enumerate(system.shafts):
+        rows = slice(offsets[j], offsets[j] + shaft.n_nodes)
+        z_mm = 1e3 * np.asarray(shaft.node_positions(), float)
+        out.append(ShaftShape(
+            shaft.name, z_mm, (x[rows] / scale_lateral).T, (y[rows] / scale_lateral).T,
+            (torsion[rows] / scale_torsion).T,
+            tuple(float(z_mm[d.node]) for d in system.disks if d.shaft == j),
+            tuple(float(z_mm[b.node]) for b in system.bearings if b.shaft == j)))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class ModalResult:
     """Flexible modes at one speed, ascending, with rigid-body modes apart.
 
     ``mode_shapes`` (q, n) are complex global DOF amplitudes (real at zero
     speed), scaled to a largest component of 1; ``whirl`` is "forward",
-    "backward" or "" (planar or not spinning).
+    "backward" or "" (planar or not spinning); ``shapes`` the same along each shaft
+    (``ShaftShape``: axial position [mm], x, y, θz normalised).
 
-    ``damping_ratios`` is None for a symmetric system (the undamped solve); with
-    cross-coupled bearings (kxy ≠ kyx or cxy ≠ cyx) the modes are the damped ones of
-    ``damped_modes``: ``frequencies_hz`` ω_d/2π, ``damping_ratios`` −Re s/|s| (negative:
-    the mode grows), ``eigenvalues`` s [1/s], and a non-spinning shaft's whirl taken about +Z.
+    ``damping_ratios`` is None for a symmetric system solved undamped (the default); with
+    ``modal(..., damping=True)`` or cross-coupled bearings (kxy ≠ kyx or cxy ≠ cyx) the modes
+    are the damped ones of ``damped_modes``: ``frequencies_hz`` ω_d/2π, ``damping_ratios``
+    ζ = −Re λ/|λ| (negative: the mode grows, ``unstable``), ``log_decrements`` δ, ``eigenvalues``
+    λ [1/s], and a non-spinning shaft's whirl taken about +Z. ``damping`` says which damping
+    entered: "model" (the dynamics' Rayleigh or mesh dampers and the bearings), "bearings"
+    (the bearings' alone: cross-coupled bearings, ``damping=False``) or "" (undamped).
     """
 
     rpm: float
@@ -362,16 +468,32 @@ class ModalResult:
     energy: tuple[dict, ...]
     damping_ratios: np.ndarray | None = None
     eigenvalues: np.ndarray | None = None
+    shapes: tuple[ShaftShape, ...] = ()
+    damping: str = ""
+
+    @property
+    def log_decrements(self) -> np.ndarray | None:
+        """δ = 2πζ/√(1 − ζ²) per mode (``log_decrement``), None when undamped."""
+        return None if self.damping_ratios is None else log_decrement(self.damping_ratios)
+
+    @property
+    def unstable(self) -> np.ndarray | None:
+        """Per mode, whether it grows (ζ < 0), None when undamped."""
+        return None if self.damping_ratios is None else np.asarray(self.damping_ratios) < 0
 
     def table(self) -> str:
         lines = [f"Natural frequencies at {self.rpm:g} rpm "
                  f"({self.rigid_body_modes} rigid-body modes not listed)",
                  f"{'mode':>4}  {'frequency [Hz]':>14}  {'whirl':<8}  label"]
         if self.damping_ratios is not None:
-            lines[1] = f"{'mode':>4}  {'frequency [Hz]':>14}  {'damping':>9}  {'whirl':<8}  label"
-            for i, (f, z, lab, w) in enumerate(zip(self.frequencies_hz, self.damping_ratios,
-                                                   self.labels, self.whirl)):
-                lines.append(f"{i + 1:>4}  {f:>14.2f}  {z:>9.4f}  {w:<8}  {lab}")
+            damping = "the damping model and bearings" if self.damping == "model" else "bearings"
+            lines[0] += f", damped ({damping}; log dec: the logarithmic decrement)"
+            lines[1] = (f"{'mode':>4}  {'frequency [Hz]':>14}  {'damping':>9}  {'log dec':>9}  "
+                        f"{'whirl':<8}  label")
+            for i, (f, z, d, lab, w) in enumerate(zip(self.frequencies_hz, self.damping_ratios,
+                                                      self.log_decrements, self.labels, self.whirl)):
+                flag = "  UNSTABLE" if z < 0 else ""
+                lines.append(f"{i + 1:>4}  {f:>14.2f}  {z:>9.4f}  {d:>9.4f}  {w:<8}  {lab}{flag}")
             return "\n".join(lines)
         for i, (f, lab, w) in enumerate(zip(self.frequencies_hz, self.labels, self.whirl)):
             lines.append(f"{i + 1:>4}  {f:>14.2f}  {w:<8}  {lab}")
@@ -499,30 +621,37 @@ def _whirl(system, shape, shaft, spin) -> str:
     return "forward" if np.sign(sense) == np.sign(spin) else "backward"
 
 
-def modal(system, rpm: float | None = None, n_modes: int | None = None) -> ModalResult:
+def modal(system, rpm: float | None = None, n_modes: int | None = None,
+          damping: bool = False) -> ModalResult:
     """Natural frequencies, shapes and labels of the flexible modes.
 
     **Arguments**
     - ``system``: a ``System``; ``rpm`` overrides its input-shaft speed.
     - ``n_modes``: how many flexible modes to return (all by default).
+    - ``damping``: solve the damped gyroscopic system M ü + (C + G) u̇ + K̄ u = 0 with the
+      dynamics' damping C (``model_damping``): damped frequencies, damping ratios and
+      logarithmic decrements per mode at the speed (default: undamped, as docs/theory.md §10.1).
     """
     if rpm is not None:
         system = eqx.tree_at(lambda s: s.speed, system, jnp.asarray(rpm_to_rad_per_s(rpm)))
     spins = np.asarray(system.shaft_speeds())
     symmetric = is_symmetric(system)
-    check_memory(system, MODAL_COPIES if np.all(spins == 0) and symmetric else GYROSCOPIC_COPIES,
+    damped = bool(damping) or not symmetric
+    check_memory(system, MODAL_COPIES if np.all(spins == 0) and not damped else GYROSCOPIC_COPIES,
                  "the modal analysis")
     mats = assemble(system)
     frame, direction_names = _frames(system)
     zeta = s = None
-    if not symmetric:
-        # kxy ≠ kyx or cxy ≠ cyx: the damped non-symmetric solve, rigid modes first
-        lam, phi, n_rigid, omega_d, zeta_d, shapes_d, s_d = _cross_coupled_modes(system, mats)
+    if damped:
+        # the damped non-symmetric solve, rigid modes first
+        lam, phi, n_rigid, omega_d, zeta_d, shapes_d, s_d = _cross_coupled_modes(system, mats,
+                                                                                 bool(damping))
         omega = np.concatenate([np.zeros(n_rigid), omega_d])
         shapes = np.concatenate([phi[:, :n_rigid].astype(complex), shapes_d], axis=1)
         zeta = np.concatenate([np.zeros(n_rigid), zeta_d])
         s = np.concatenate([np.zeros(n_rigid, complex), s_d])
-        spins = np.where(spins == 0, 1.0, spins)  # whirl about +Z when not spinning
+        if not symmetric:  # cross terms make a still rotor whirl: about +Z when not spinning
+            spins = np.where(spins == 0, 1.0, spins)
     else:
         lam, phi = mass_normalised_modes(mats.mass, mats.total_stiffness())
         lam, phi = np.asarray(lam), np.asarray(phi)
@@ -535,28 +664,37 @@ def modal(system, rpm: float | None = None, n_modes: int | None = None) -> Modal
         order = np.argsort(omega)
         omega, shapes = omega[order], shapes[:, order]
     flexible = slice(n_rigid, None if n_modes is None else n_rigid + n_modes)
-    shapes_f = shapes[:, flexible]
-    shapes_f = shapes_f / shapes_f[np.argmax(np.abs(shapes_f), axis=0), np.arange(shapes_f.shape[1])]
+    shapes_f = _unit_peak(shapes[:, flexible])
     shares = _energy_shares(system, frame, mats.mass, shapes_f)
-    labels, whirls = [], []
-    for m in range(shapes_f.shape[1]):
-        lab, w = _label(system, frame, shares[m], shapes_f[:, m], spins, direction_names)
-        labels.append(lab)
-        whirls.append(w)
+    labels, whirls = _labels(system, frame, direction_names, shares, shapes_f, spins)
     if zeta is not None:
         zeta, s = zeta[flexible], s[flexible]
     return ModalResult(
         rpm=rad_per_s_to_rpm(float(system.speed)),
         frequencies_hz=omega[flexible] / (2 * np.pi),
-        labels=tuple(labels),
-        whirl=tuple(whirls),
+        labels=labels,
+        whirl=whirls,
         mode_shapes=shapes_f,
         rigid_body_modes=n_rigid,
         rigid_body_shapes=np.real(phi[:, :n_rigid]),
         energy=tuple(shares),
         damping_ratios=zeta,
         eigenvalues=s,
+        shapes=shaft_shapes(system, shapes_f),
+        damping="model" if damping else "bearings" if damped else "",
     )
+
+
+def _unit_peak(shapes):
+    """Each column scaled so that its largest component is 1."""
+    return shapes / shapes[np.argmax(np.abs(shapes), axis=0), np.arange(shapes.shape[1])]
+
+
+def _labels(system, frame, direction_names, shares, shapes, spins):
+    """(labels, whirls) of the modes ``shapes`` (q, n) from their energy ``shares``."""
+    pairs = [_label(system, frame, shares[m], shapes[:, m], spins, direction_names)
+             for m in range(shapes.shape[1])]
+    return tuple(p[0] for p in pairs), tuple(p[1] for p in pairs)
 
 
 MESH_ORDERS = (1, 2)
@@ -609,14 +747,68 @@ def excitations(system, orders=MESH_ORDERS) -> tuple[Excitation, ...]:
     return tuple(lines)
 
 
+TRACK_MARGIN = 4
+"""Modes above the last listed one that the branch tracking follows too, so that a listed
+branch whose mode crosses the top of the list is still found."""
+
+
+def mac(a, b) -> np.ndarray:
+    """Modal assurance criterion |aᵢᴴ bⱼ|² / (|aᵢ|² |bⱼ|²) between the columns of ``a`` and
+    ``b``. In the mass-orthonormal modal coordinates η it is the mass-weighted MAC of the shapes
+    Φη: 1 for the same shape, 0 for M-orthogonal ones."""
+    a, b = np.asarray(a), np.asarray(b)
+    cross = np.abs(np.conj(a).T @ b) ** 2
+    norms = np.sum(np.abs(a) ** 2, axis=0)[:, None] * np.sum(np.abs(b) ** 2, axis=0)[None, :]
+    return cross / np.maximum(norms, 1e-300)
+
+
+def track(previous, shapes) -> tuple[np.ndarray, np.ndarray]:
+    """(order, MAC): the modes ``shapes`` (d, w) assigned one to one to the branches whose shapes
+    at the previous speed are ``previous`` (d, w), the assignment of largest total MAC; branch b
+    continues as mode ``order[b]``, its ``MAC`` with its previous shape."""
+    from scipy.optimize import linear_sum_assignment
+
+    m = mac(previous, shapes)
+    rows, cols = linear_sum_assignment(-m)
+    order = np.empty(m.shape[1], int)
+    order[rows] = cols
+    return order, m[rows, cols]
+
+
+@dataclass(frozen=True)
+class CriticalSpeed:
+    """A crossing of a Campbell branch with an excitation line: the input-shaft speed ``rpm``
+    [rpm] and the frequency ``frequency_hz`` [Hz] where the line's excitation meets the mode;
+    ``branch`` its number (1-based, the order of the branches at the first speed), ``label``
+    and ``whirl`` those of its mode at the last speed."""
+
+    excitation: str
+    branch: int
+    label: str
+    whirl: str
+    rpm: float
+    frequency_hz: float
+
+    def to_json(self) -> dict:
+        return {"excitation": self.excitation, "branch": self.branch, "label": self.label,
+                "whirl": self.whirl, "rpm": self.rpm, "frequency_hz": self.frequency_hz}
+
+
 @dataclass(frozen=True)
 class CampbellResult:
     """Flexible natural frequencies [Hz] (speeds × modes) over input-shaft speeds [rpm].
 
-    ``damping_ratios`` (speeds × modes) with cross-coupled bearings, where the frequencies
-    are the damped ones (``damped_modes``); None for a symmetric system (undamped).
+    ``frequencies_hz`` are sorted at each speed; ``branches_hz`` (speeds × modes) the same
+    modes tracked by shape (``track``: the MAC with the branch's shape at the previous speed,
+    ``branch_mac``), so that crossing branches cross; branch b is the b-th mode at the first
+    speed, ``branch_labels`` and ``branch_whirl`` its label and whirl at the last speed.
+    ``damping_ratios`` (speeds × modes, sorted as ``frequencies_hz``; ``branch_damping_ratios``
+    tracked) with cross-coupled bearings, where the frequencies are the damped ones
+    (``damped_modes``); None for a symmetric system (undamped).
     ``mesh_frequency_per_rpm`` is the first pair's mesh frequency [Hz per rpm] (None without
-    a pair); ``excitations`` every pair's mesh orders and every shaft's 1× (``excitations``).
+    a pair); ``excitations`` every pair's mesh orders and every shaft's 1× (``excitations``);
+    ``refined_critical`` the critical speeds ``campbell`` refined on the exact branches (None:
+    ``critical_speeds`` interpolates).
     """
 
     rpm: np.ndarray
@@ -625,15 +817,167 @@ class CampbellResult:
     mesh_frequency_per_rpm: float | None
     damping_ratios: np.ndarray | None = None
     excitations: tuple[Excitation, ...] = ()
+    branches_hz: np.ndarray | None = None
+    branch_labels: tuple[str, ...] = ()
+    branch_whirl: tuple[str, ...] = ()
+    branch_mac: np.ndarray | None = None
+    branch_damping_ratios: np.ndarray | None = None
+    refined_critical: tuple[CriticalSpeed, ...] | None = None
+
+    def critical_speeds(self) -> tuple[CriticalSpeed, ...]:
+        """The crossings of the branches with the excitation lines (``critical_speeds``)."""
+        return critical_speeds(self)
 
 
-def _campbell_frequencies(lam, phi, unit_gyroscopic, speeds):
-    return jax.vmap(lambda w: gyroscopic_modes(lam, phi, w * unit_gyroscopic)[0])(speeds) / (
-        2 * jnp.pi
-    )
+def _brackets(rpm, values, slope):
+    """g = values − slope·rpm, the speeds where g = 0 and the i where g changes sign between
+    speeds i and i + 1."""
+    r = np.asarray(rpm, float)
+    g = np.asarray(values, float) - slope * r
+    return g, r[g == 0], np.flatnonzero(g[:-1] * g[1:] < 0)
 
 
-_campbell_jit = jax.jit(_campbell_frequencies)
+def _false_position(r0, g0, r1, g1):
+    """The root of the line through (r0, g0) and (r1, g1)."""
+    return r0 - g0 * (r1 - r0) / (g1 - g0)
+
+
+def line_crossings(rpm, values, slope) -> np.ndarray:
+    """The speeds where a branch ``values`` (one per ``rpm``) meets the line slope·rpm: at each
+    sign change of g = values − slope·rpm between successive speeds, the root of g's linear
+    interpolation, r = r_i − g_i (r_{i+1} − r_i)/(g_{i+1} − g_i) (a zero of g at a speed counts
+    once). Exact where the branch is straight between the two speeds; otherwise its error falls
+    with the square of the speed step (``campbell`` refines it on the exact branches)."""
+    r = np.asarray(rpm, float)
+    g, zeros, cross = _brackets(r, values, slope)
+    roots = _false_position(r[cross], g[cross], r[cross + 1], g[cross + 1])
+    return np.sort(np.concatenate([zeros, roots]))
+
+
+def _critical(result, branch: int, line, rpm) -> CriticalSpeed:
+    labels = tuple(result.branch_labels) or ("",) * (branch + 1)
+    whirl = tuple(result.branch_whirl) or ("",) * (branch + 1)
+    return CriticalSpeed(line.name, branch + 1, labels[branch], whirl[branch], float(rpm),
+                         float(line.hz_per_rpm * rpm))
+
+
+def critical_speeds(result) -> tuple[CriticalSpeed, ...]:
+    """Critical speeds of a ``CampbellResult``: every crossing of every tracked branch
+    (``branches_hz``; the sorted frequencies of a result without them) with every excitation
+    line (each pair's 1× and 2× mesh, each shaft's 1×; docs/theory.md §10.1), ordered by speed:
+    those ``campbell`` refined (``refined_critical``), else ``line_crossings``' interpolation."""
+    if result.refined_critical is not None:
+        return result.refined_critical
+    branches = result.branches_hz if result.branches_hz is not None else result.frequencies_hz
+    branches = np.asarray(branches, float)
+    out = [_critical(result, b, line, r) for line in result.excitations
+           for b in range(branches.shape[1])
+           for r in line_crossings(result.rpm, branches[:, b], line.hz_per_rpm)]
+    return tuple(sorted(out, key=lambda c: (c.rpm, c.branch)))
+
+
+REFINE_STEPS = 5
+"""False-position (Illinois) steps on each critical speed, all of them in one batched solve
+per step."""
+
+
+def _refined_critical(result, shape_at, solve) -> tuple[CriticalSpeed, ...]:
+    """``critical_speeds`` of ``result`` refined by ``REFINE_STEPS`` false-position steps on the
+    exact branches, each bracket [r_i, r_{i+1}] narrowed to the side where g = f − h·r changes
+    sign (the Illinois rule halving the g of an end kept twice, for superlinear convergence).
+    ``solve(rpm)`` gives (frequencies [Hz] (k, w), amplitudes (k, d, w)) of the tracked
+    window at k speeds at once; the branch at an estimate is the mode of largest MAC with its
+    shape at the bracket's lower speed, ``shape_at(i, b)``."""
+    rpm = np.asarray(result.rpm, float).reshape(-1)
+    branches = np.asarray(result.branches_hz, float)
+    out, jobs = [], []
+    for line in result.excitations:
+        for b in range(branches.shape[1]):
+            g, zeros, cross = _brackets(rpm, branches[:, b], line.hz_per_rpm)
+            out += [_critical(result, b, line, r) for r in zeros]
+            jobs += [[line, b, rpm[i], g[i], rpm[i + 1], g[i + 1], shape_at(i, b), 0]
+                     for i in cross]
+    for _ in range(REFINE_STEPS if jobs else 0):
+        guess = np.array([_false_position(*job[2:6]) for job in jobs])
+        freqs, amplitudes = solve(guess)
+        for job, r, f, eta in zip(jobs, guess, freqs, amplitudes):
+            g = f[np.argmax(mac(job[6][:, None], eta)[0])] - job[0].hz_per_rpm * r
+            side = 2 if g * job[3] > 0 else 4
+            job[side:side + 2] = (r, g)
+            if job[7] == side:  # Illinois: a bent branch would keep moving one end alone
+                job[7 - side] *= 0.5  # the other end's g (index 5 or 3)
+            job[7] = side
+    out += [_critical(result, job[1], job[0], _false_position(*job[2:6])) for job in jobs]
+    return tuple(sorted(out, key=lambda c: (c.rpm, c.branch)))
+
+
+def _campbell_modes(lam, phi, unit_gyroscopic, speeds, window):
+    """Frequencies [Hz] (speeds × q) and the modal amplitudes η of the modes ``window``
+    (start, stop) (speeds × q × modes) over ``speeds`` [rad/s]."""
+    def one(w):
+        omega, eta = gyroscopic_amplitudes(lam, phi, w * unit_gyroscopic)
+        return omega, eta[:, window[0]:window[1]]
+    omega, eta = jax.vmap(one)(speeds)
+    return omega / (2 * jnp.pi), eta
+
+
+_campbell_jit = jax.jit(_campbell_modes, static_argnums=(4,))
+
+
+def _branches(system, rpm, mass, freqs, amplitudes, shapes_last, zetas=None):
+    """Track the modes over speed (``track``) and label them at the last speed.
+
+    ``mass`` M; ``freqs`` (speeds × w) [Hz] and ``amplitudes`` (speeds × d × w) in the tracked
+    window, ``shapes_last`` (q × w) the physical shapes at the last speed; returns the
+    ``CampbellResult`` fields of the branches (all w; the caller keeps the listed ones) and the
+    order (speeds × w): branch b at speed i is the window's mode ``order[i, b]``."""
+    orders, macs = [np.arange(freqs.shape[1])], [np.ones(freqs.shape[1])]
+    previous = amplitudes[0]
+    for eta in amplitudes[1:]:
+        order, m = track(previous, eta)
+        orders.append(order)
+        macs.append(m)
+        previous = eta[:, order]
+    orders = np.asarray(orders)
+    pick = lambda a: np.take_along_axis(np.asarray(a), orders, axis=1)  # noqa: E731
+    frame, names = _frames(system)
+    spins = np.asarray(system.shaft_speeds(rpm_to_rad_per_s(float(rpm[-1]))))
+    shapes = _unit_peak(shapes_last[:, orders[-1]])
+    labels, whirl = _labels(system, frame, names, _energy_shares(system, frame, mass, shapes),
+                            shapes, spins)
+    return dict(branches_hz=pick(freqs), branch_labels=labels, branch_whirl=whirl,
+                branch_mac=np.asarray(macs),
+                branch_damping_ratios=None if zetas is None else pick(zetas)), orders
+
+
+def _listed(branches: dict, n: int) -> dict:
+    """The first ``n`` branches of ``_branches``' fields."""
+    return {k: (v[..., :n] if isinstance(v, np.ndarray) else v[:n]) if v is not None else None
+            for k, v in branches.items()}
+
+
+def _campbell_result(system, rpm, sorted_hz, n_rigid, listed, modes, solve, mass, physical,
+                     zetas=None):
+    """The ``CampbellResult``: ``modes`` = (frequencies [Hz] (speeds × w), amplitudes (speeds ×
+    d × w)) of the tracked window at the speeds ``rpm``, ``solve(rpm)`` the same at any speeds,
+    ``physical`` amplitudes → shapes; the branches tracked and labelled (``_branches``), the
+    first ``listed`` kept, their critical speeds refined (``_refined_critical``)."""
+    flat = rpm.reshape(-1)
+    fields = {}
+    if flat.size:
+        freqs, amplitudes = modes
+        fields, orders = _branches(system, flat, mass, freqs, amplitudes, physical(amplitudes[-1]),
+                                   zetas)
+        fields = _listed(fields, listed)
+        fields["branches_hz"] = fields["branches_hz"].reshape(rpm.shape + (listed,))
+    result = CampbellResult(rpm=rpm, frequencies_hz=sorted_hz, rigid_body_modes=n_rigid,
+                            mesh_frequency_per_rpm=_first_mesh(system),
+                            damping_ratios=None if zetas is None else zetas[..., :listed],
+                            excitations=excitations(system), **fields)
+    if not flat.size or rpm.ndim != 1:
+        return result
+    critical = _refined_critical(result, lambda i, b: amplitudes[i][:, orders[i, b]], solve)
+    return dataclasses.replace(result, refined_critical=critical)
 
 
 def campbell(system, rpm, n_modes: int | None = None) -> CampbellResult:
@@ -642,7 +986,9 @@ def campbell(system, rpm, n_modes: int | None = None) -> CampbellResult:
     M and K do not depend on speed and G is linear in it, so the modes of K, M
     are computed once and only the gyroscopic stage is vmapped. With cross-coupled
     bearings (kxy ≠ kyx or cxy ≠ cyx) each speed gets the damped solve of
-    ``damped_modes`` instead, one after another.
+    ``damped_modes`` instead, one after another. The branches are tracked by shape over
+    the speeds in the order given (``_branches``) and their crossings with the excitation
+    lines refined on the exact branches (``_refined_critical``).
     """
     rpm = np.asarray(rpm, dtype=float)
     unit = eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))
@@ -653,17 +999,26 @@ def campbell(system, rpm, n_modes: int | None = None) -> CampbellResult:
     mats = assemble(unit)
     lam, phi = mass_normalised_modes(mats.mass, mats.total_stiffness())
     n_rigid = structural_rigid_count(system, mats, np.asarray(lam))
-    # Speeds in chunks of one compiled shape: the vmapped gyroscopic stage holds a
-    # 2q×2q complex matrix per speed, which for all speeds at once outgrows memory.
-    speeds = rpm_to_rad_per_s(rpm.reshape(-1))
-    padded = np.concatenate([speeds, np.repeat(speeds[-1:], -len(speeds) % chunk)])
-    pieces = [np.asarray(_campbell_jit(lam, phi, mats.gyroscopic, jnp.asarray(padded[i:i + chunk])))
-              for i in range(0, len(padded), chunk)]
-    freqs = np.concatenate(pieces)[:len(speeds)] if pieces else np.zeros((0, len(lam)))
-    freqs = freqs.reshape(rpm.shape + freqs.shape[1:])
+    q = len(lam)
+    window = (n_rigid, q if n_modes is None else min(q, n_rigid + n_modes + TRACK_MARGIN))
+
+    def solve(speeds_rpm):
+        # Speeds in chunks of one compiled shape: the vmapped gyroscopic stage holds a
+        # 2q×2q complex matrix per speed, which for all speeds at once outgrows memory.
+        speeds = rpm_to_rad_per_s(np.asarray(speeds_rpm, float))
+        padded = np.concatenate([speeds, np.repeat(speeds[-1:], -len(speeds) % chunk)])
+        pieces = [tuple(np.asarray(x) for x in _campbell_jit(
+            lam, phi, mats.gyroscopic, jnp.asarray(padded[i:i + chunk]), window))
+            for i in range(0, len(padded), chunk)]
+        return tuple(np.concatenate([p[k] for p in pieces])[:len(speeds)] for k in (0, 1))
+
+    freqs, eta = solve(rpm.reshape(-1)) if rpm.size else (np.zeros((0, q)), None)
     stop = None if n_modes is None else n_rigid + n_modes
-    return CampbellResult(rpm=rpm, frequencies_hz=freqs[:, n_rigid:stop], rigid_body_modes=n_rigid,
-                          mesh_frequency_per_rpm=_first_mesh(system), excitations=excitations(system))
+    sorted_hz = freqs.reshape(rpm.shape + freqs.shape[1:])[..., n_rigid:stop]
+    in_window = lambda r: (lambda f, e: (f[:, window[0]:window[1]], e))(*solve(r))  # noqa: E731
+    return _campbell_result(system, rpm, sorted_hz, n_rigid, sorted_hz.shape[-1],
+                            (freqs[:, window[0]:window[1]], eta), in_window, mats.mass,
+                            lambda amplitudes: np.asarray(phi) @ amplitudes)
 
 
 def _first_mesh(system) -> float | None:
@@ -680,20 +1035,26 @@ def _campbell_cross_coupled(system, unit, rpm, n_modes):
     lam, phi = mass_normalised_modes(mats.mass, without_skew(mats.total_stiffness(), dofs, skew))
     lam, phi = np.asarray(lam), np.asarray(phi)
     n_rigid = structural_rigid_count(system, mats, lam)
-    stop = None if n_modes is None else n_modes
+    n_flex = len(lam) - n_rigid
+    width = n_flex if n_modes is None else min(n_modes, n_flex)
+    window = n_flex if n_modes is None else min(n_flex, n_modes + TRACK_MARGIN)
+    flexible = phi[:, n_rigid:]
+    to_modal = flexible.T @ np.asarray(mats.mass)  # η = Φfᵀ M u
     unit_g = np.asarray(mats.gyroscopic)
-    freqs, zetas = [], []
-    for w in rpm_to_rad_per_s(rpm.reshape(-1)):
-        omega, zeta, _, _ = damped_modes(lam, phi, n_rigid, w * unit_g, mats.bearing_damping,
-                                         dofs, skew)
-        freqs.append(omega[:stop] / (2 * np.pi))
-        zetas.append(zeta[:stop])
-    width = len(lam) - n_rigid if stop is None else min(stop, len(lam) - n_rigid)
-    freqs = np.asarray(freqs).reshape(rpm.shape + (width,))
-    zetas = np.asarray(zetas).reshape(rpm.shape + (width,))
-    return CampbellResult(rpm=rpm, frequencies_hz=freqs, rigid_body_modes=n_rigid,
-                          mesh_frequency_per_rpm=_first_mesh(system), damping_ratios=zetas,
-                          excitations=excitations(system))
+
+    def damped(speeds_rpm):
+        """(frequencies [Hz], amplitudes, damping ratios) of the window at each speed."""
+        out = [damped_modes(lam, phi, n_rigid, w * unit_g, mats.bearing_damping, dofs, skew)
+               for w in rpm_to_rad_per_s(np.asarray(speeds_rpm, float))]
+        return (np.asarray([o[:window] for o, _, _, _ in out]).reshape(-1, window) / (2 * np.pi),
+                np.asarray([to_modal @ u[:, :window] for _, _, u, _ in out]),
+                np.asarray([z[:window] for _, z, _, _ in out]).reshape(-1, window))
+
+    freqs, amplitudes, zetas = damped(rpm.reshape(-1))
+    sorted_hz = freqs.reshape(rpm.shape + (window,))[..., :width]
+    return _campbell_result(system, rpm, sorted_hz, n_rigid, width, (freqs, amplitudes),
+                            lambda r: damped(r)[:2], mats.mass, lambda eta: flexible @ eta,
+                            zetas.reshape(rpm.shape + (window,)))
 
 
 def _speed_ratio(system, pair):
