@@ -17,6 +17,8 @@
   full precision, text quoted where it holds a comma.
 - ``savez``: ``np.savez``'s format with fixed entry dates, so that the same arrays always give
   the same bytes (a grid computed by any number of processes, or resumed, is the same file).
+- ``dataset``: a result as an ``xarray.Dataset`` (xarray is an optional dependency), each
+  variable and coordinate with its ``units`` attribute read from its name.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from typing import BinaryIO
 
 import numpy as np
 
+from ._units import output_unit
 from ._validation import ModelError
 
 Writer = Callable[[BinaryIO], object]
@@ -194,3 +197,29 @@ def write_csv(file: BinaryIO, columns: dict):
     for row in zip(*values):
         writer.writerow([f"{x:.10e}" if v.dtype.kind == "f" else str(x) for x, v in zip(row, values)])
     text.detach()  # flushed; the caller closes ``file``
+
+
+def xarray():
+    """The xarray module, or ``ModelError`` saying how to install it (an optional dependency)."""
+    try:
+        import xarray
+    except ImportError:
+        raise ModelError("this needs xarray, an optional dependency: pip install xarray") from None
+    return xarray
+
+
+def dataset(variables: dict, dims, coords: dict, attrs: dict, units: dict | None = None):
+    """An ``xarray.Dataset`` of ``variables`` {name: array}; ``dims(name, ndim)`` gives each
+    one's dimension names, ``coords`` {dimension: values}. Every variable and numeric
+    coordinate has its ``units`` attribute: ``units[name]`` where given (a parameter's own unit),
+    else from its name (``output_unit``: ``dte_rms_m`` m, ``rpm`` rpm)."""
+    xr = xarray()
+    units = units or {}
+
+    def attributes(name, values):
+        return {} if values.dtype.kind in "OUS" else {"units": units.get(name, output_unit(name))}
+
+    data = {k: (dims(k, np.ndim(v)), np.asarray(v), attributes(k, np.asarray(v)))
+            for k, v in variables.items() if v is not None}
+    axes = {k: (k, np.asarray(v), attributes(k, np.asarray(v))) for k, v in coords.items()}
+    return xr.Dataset(data, axes, attrs=attrs)

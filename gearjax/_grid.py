@@ -49,7 +49,7 @@ import numpy as np
 
 from . import _distributed as distributed
 from . import _linalg as linalg
-from ._files import savez, write_atomic
+from ._files import dataset, savez, write_atomic, xarray
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
 from ._progress import Progress
@@ -452,14 +452,12 @@ class GridResult:
         xarray``): the dimensions are the parameter names, ``rpm`` and, for the gear-centre
         statistics, ``gear`` (driving, driven); every coordinate and variable carries its
         ``units`` attribute; ``coupling``, ``method`` and ``format`` are global attributes."""
-        xr = _xarray()
         dims = (*self.names, "rpm")
-        coords = {n: (n, a, {"units": unit(n)}) for n, a in zip(self.names, self.axes)}
-        coords.update(rpm=("rpm", self.rpm, {"units": "rpm"}), gear=("gear", ["driving", "driven"]))
-        variables = {k: (dims + ("gear",) * (np.ndim(v) - len(dims)), v, {"units": _stat_unit(k)})
-                     for k, v in {**self.stats, "status": self.status}.items()}
-        return xr.Dataset(variables, coords, attrs={"format": FORMAT, "coupling": self.coupling,
-                                                    "method": self.method})
+        return dataset({**self.stats, "status": self.status},
+                       lambda k, ndim: dims + ("gear",) * (ndim - len(dims)),
+                       {**dict(zip(self.names, self.axes)), "rpm": self.rpm, "gear": ["driving", "driven"]},
+                       {"format": FORMAT, "coupling": self.coupling, "method": self.method},
+                       units={n: unit(n) for n in self.names})
 
     def summary(self) -> list[str]:
         """Readable lines: the axes and where the DTE RMS is smallest and largest."""
@@ -491,20 +489,6 @@ class GridResult:
         out.update({k: np.asarray(v).tolist() for k, v in self.stats.items()})
         out["status"] = self.status.tolist()
         return out
-
-
-def _stat_unit(key: str) -> str:
-    """The unit of a grid statistic, from its name's suffix (``dte_rms_m``: m)."""
-    return next((u for suffix, u in (("_m", "m"), ("_n", "N"), ("_hz", "Hz")) if key.endswith(suffix)),
-                "1")
-
-
-def _xarray():
-    try:
-        import xarray
-    except ImportError:
-        raise ModelError("this needs xarray, an optional dependency: pip install xarray") from None
-    return xarray
 
 
 def load_grid(path) -> GridResult:
@@ -676,7 +660,7 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
         folder = Path(str(output) + ".chunks")
         _check_destinations(output, folder)
         if output.suffix.lower() == ".nc":
-            _xarray()  # before anything is computed
+            xarray()  # before anything is computed
     speeds = rpm_to_rad_per_s(rpm)
     groups = _groups(system, grid, speeds, settings)
     if chunk is None:

@@ -43,7 +43,7 @@ from ._dynamics import (
     undamped_spectrum,
 )
 from ._excitation import check_line_count
-from ._files import write_csv
+from ._files import dataset, write_csv
 from ._integrate import ADJOINTS, SOLVERS, integrate
 from ._mesh import local_frame
 from ._train import hunting_revolutions, mesh_rates
@@ -808,6 +808,24 @@ class Response:
         """Write ``csv_columns`` to ``path``."""
         with open(path, "wb") as f:
             write_csv(f, self.csv_columns())
+
+    def to_xarray(self):
+        """The histories as an ``xarray.Dataset`` over ``time_s`` (and ``gear``, ``pair``), named
+        as ``csv_columns`` names them, each with its ``units``; the summary's numbers and the
+        solver's measures are its attributes (xarray is an optional dependency)."""
+        histories = {"dte_m": self.dte, "dte_transverse_m": self.dte_transverse,
+                     "mesh_force_n": self.mesh_force, "mesh_stiffness_n_per_m": self.mesh_stiffness,
+                     "loa_m": self.loa, "oloa_m": self.oloa, "pair_dte_m": self.pair_dte,
+                     "pair_mesh_force_n": self.pair_mesh_force,
+                     "pair_mesh_stiffness_n_per_m": self.pair_mesh_stiffness,
+                     "pair_loa_m": self.pair_loa, "pair_oloa_m": self.pair_oloa}
+        # netCDF keeps numbers and text as attributes, not booleans
+        attrs = {k: int(v) if isinstance(v, bool) else v for k, v in self.to_json().items()
+                 if isinstance(v, (int, float, str))}
+        return dataset(histories, lambda k, ndim: ("time_s", "pair", "gear")[:ndim] if k.startswith("pair_")
+                       else ("time_s", "gear")[:ndim],
+                       {"time_s": self.time, "gear": ["driving", "driven"], "pair": list(self.pair_names)},
+                       attrs)
 
     def figure(self, title: str | None = None):
         """DTE, mesh force and gear-centre histories, a matplotlib Figure."""

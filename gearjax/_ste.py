@@ -39,7 +39,7 @@ from ._dynamics import (
 from ._excitation import check_line_count
 from ._simulate import pair_names
 from ._study import pair_index
-from ._units import m_to_um, rad_to_deg, unit
+from ._units import m_to_um, rad_to_deg
 from ._validation import ModelError, check_range
 
 MIN_SAMPLES = 4
@@ -177,17 +177,12 @@ class StaticTransmissionError:
     def to_xarray(self):
         """The curves over ``roll_angle_deg`` and the harmonics over ``order`` as an
         ``xarray.Dataset`` (xarray is optional: ``pip install xarray``), each with ``units``."""
-        from ._grid import _xarray
+        from ._files import dataset
 
-        xr = _xarray()
-        curves = {k: ("roll_angle_deg", v, {"units": _unit(k)}) for k, v in self.csv_columns().items()
-                  if k != "roll_angle_deg"}
-        table = {k: ("order", np.asarray(v), {"units": _unit(k)}) for k, v in self.harmonics().items()
-                 if k != "order"}
-        coords = {"roll_angle_deg": ("roll_angle_deg", self.roll_angle_deg, {"units": "deg"}),
-                  "order": ("order", self.order)}
-        return xr.Dataset({**curves, **table}, coords,
-                          attrs={"pair": self.pair, "teeth": self.teeth, "torque_nm": self.torque_nm})
+        curves, table = self.csv_columns(), self.harmonics()
+        coords = {"roll_angle_deg": curves.pop("roll_angle_deg"), "order": table.pop("order")}
+        return dataset({**curves, **table}, lambda k, _: ("roll_angle_deg",) if k in curves else ("order",),
+                       coords, {"pair": self.pair, "teeth": self.teeth, "torque_nm": self.torque_nm})
 
     def table(self, model: str) -> str:
         """The text ``gearjax ste`` prints: the means and peak-to-peaks, then the harmonics."""
@@ -216,12 +211,6 @@ class StaticTransmissionError:
         from ._plot import ste_figure
 
         return ste_figure(self, title=title)
-
-
-def _unit(key: str) -> str:
-    """The unit of a result key, from its name's suffix (``loaded_ste_m``: m)."""
-    named = unit(key)
-    return "m" if named == "1" and key.endswith("_m") else named
 
 
 def _check_count(name: str, value, least: int, most: int | None = None, why: str = ""):

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _harmonic as harmonic
 from ._dynamics import reduce
-from ._files import write_csv
+from ._files import dataset, write_csv
 from ._progress import Progress
 from ._simulate import (
     CONTACT,
@@ -287,6 +287,22 @@ class SweepResult:
         """Write ``csv_columns`` to ``path``."""
         with open(path, "wb") as f:
             write_csv(f, self.csv_columns())
+
+    def to_xarray(self):
+        """The statistics as an ``xarray.Dataset`` over ``rpm`` (and ``gear``, ``pair``), each
+        with its ``units``; the simplified model's as ``simplified_<key>`` and Γ as ``gamma_loa``
+        and ``gamma_oloa`` for ``coupling="both"`` (xarray is an optional dependency)."""
+        variables = {**self.stats, **{"simplified_" + k: v for k, v in (self.simplified or {}).items()},
+                     "gamma_loa": self.gamma_loa, "gamma_oloa": self.gamma_oloa,
+                     "mesh_frequency_hz": self.mesh_frequency_hz}
+
+        def dims(key, ndim):
+            pair = key.startswith((PER_PAIR, "simplified_" + PER_PAIR)) or key == "mesh_frequency_hz"
+            return (("rpm", "pair", "gear") if pair else ("rpm", "gear"))[:ndim]
+
+        return dataset(variables, dims, {"rpm": self.rpm, "gear": ["driving", "driven"],
+                                         "pair": list(self.pair_names)},
+                       {"coupling": self.coupling, "method": self.method})
 
     def figure(self, title: str | None = None):
         """The statistics over speed, a matplotlib Figure."""

@@ -57,6 +57,18 @@ def unit(name: str) -> str:
     return next((u for suffix, u in SUFFIX_UNITS if name.endswith(suffix)), "1")
 
 
+OUTPUT_UNITS: tuple[tuple[str, str], ...] = (
+    ("_n_per_m", "N/m"), ("_m_per_n", "m/N"), ("_m_per_m", "1"), ("_hz", "Hz"), ("_deg", "deg"),
+    ("_rpm", "rpm"), ("_s", "s"), ("_m", "m"), ("_n", "N"),
+)
+"""The SI units of output keys and CSV columns, by suffix (the longest first)."""
+
+
+def output_unit(key: str) -> str:
+    """The unit of an output key (``dte_rms_m``: m, ``rpm``: rpm), "1" for a ratio or a count."""
+    return "rpm" if key == "rpm" else next((u for suffix, u in OUTPUT_UNITS if key.endswith(suffix)), "1")
+
+
 def shown(unit_name: str) -> str:
     """A unit as messages print it (µm, not um)."""
     return {"um": "µm"}.get(unit_name, unit_name)
