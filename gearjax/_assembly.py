@@ -114,24 +114,29 @@ def geometry_summary(system) -> dict:
 def _pair_summary(system, pair) -> dict:
     g, rotation, _ = pair_state(system, pair)
 
-    def floats(x):
-        return [float(v) for v in np.atleast_1d(np.asarray(x))]
+    def mm(x):  # lengths in mm, the gear engineer's unit
+        values = [1e3 * float(v) for v in np.atleast_1d(np.asarray(x))]
+        return values if np.ndim(x) else values[0]
 
     speed = abs(float(system.shaft_speeds()[system.disks[pair.driving].shaft]))
     return {
         "pair": pair.name,
-        "teeth": [int(round(z)) for z in floats(pair.teeth)],
+        "teeth": [int(round(float(z))) for z in np.asarray(pair.teeth)],
         "contact_ratio_transverse": float(g.contact_ratio_transverse),
         "contact_ratio_overlap": float(g.contact_ratio_overlap),
         "contact_ratio_total": float(g.contact_ratio_total),
-        "pitch_radii_m": floats(g.pitch_radii),
-        "base_radii_m": floats(g.base_radii),
-        "tip_radii_m": floats(g.tip_radii),
-        "centre_distance_m": float(g.centre_distance),
-        "normal_module_m": float(g.normal_module),
-        "base_pitch_m": float(g.base_pitch),
-        "line_of_action_m": float(g.line_of_action),
-        "active_path_m": [float(g.active_start), float(g.active_end)],
+        "transverse_module_mm": mm(pair.module),
+        "normal_module_mm": mm(g.normal_module),
+        "face_width_mm": mm(pair.face_width),
+        "helix_angle_deg": math.degrees(float(pair.helix_angle)),
+        "transverse_pressure_angle_deg": math.degrees(float(pair.pressure_angle)),
+        "pitch_radii_mm": mm(g.pitch_radii),
+        "base_radii_mm": mm(g.base_radii),
+        "tip_radii_mm": mm(g.tip_radii),
+        "centre_distance_mm": mm(g.centre_distance),
+        "base_pitch_mm": mm(g.base_pitch),
+        "line_of_action_mm": mm(g.line_of_action),
+        "active_path_mm": mm(jnp.stack([g.active_start, g.active_end])),
         "base_helix_angle_deg": math.degrees(float(g.base_helix_angle)),
         "plane_of_action_angle_deg": math.degrees(float(g.plane_of_action_angle)),
         "rotation": "+z" if rotation == 1 else "-z",

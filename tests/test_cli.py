@@ -80,10 +80,12 @@ def test_geometry_json(capsys, case, eps):
     data = run_json(capsys, "geometry", case)
     assert data["contact_ratio_transverse"] == pytest.approx(eps, abs=0.05)
     assert data["contact_ratio_overlap"] == pytest.approx(1.004, abs=1e-3)
-    assert data["base_radii_m"] == pytest.approx([0.075 * np.cos(np.radians(20))] * 2, rel=1e-12)
+    assert data["base_radii_mm"] == pytest.approx([75 * np.cos(np.radians(20))] * 2, rel=1e-12)
+    assert data["transverse_pressure_angle_deg"] == pytest.approx(20.0, rel=1e-12)
+    assert data["face_width_mm"] == pytest.approx(20.0, rel=1e-12)
     assert data["base_helix_angle_deg"] == pytest.approx(
         np.degrees(np.arctan(np.tan(np.radians(25.323)) * np.cos(np.radians(20)))), rel=1e-12)
-    assert data["line_of_action_m"] == pytest.approx(2 * 0.075 * np.sin(np.radians(20)), rel=1e-12)
+    assert data["line_of_action_mm"] == pytest.approx(2 * 75 * np.sin(np.radians(20)), rel=1e-12)
     expected_kg = 1.2e10 * 0.020 * data["contact_ratio_transverse"] / np.cos(
         np.radians(data["base_helix_angle_deg"]))
     assert data["mean_mesh_stiffness_n_per_m"] == pytest.approx(expected_kg, rel=1e-12)
