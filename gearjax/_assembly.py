@@ -99,7 +99,7 @@ def pair_state(system, pair):
 
 
 def geometry_summary(system) -> dict:
-    """Geometry of the first pair (SI lengths, degrees) and its mean mesh stiffness; for a
+    """Geometry of the first pair (lengths in mm, angles in degrees) and its mean mesh stiffness; for a
     train, every pair's under ``pairs`` (by name)."""
     from ._validation import ModelError
 
