@@ -37,7 +37,6 @@ energy distribution in the first pair's U-V-W frame.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import equinox as eqx
@@ -807,8 +806,8 @@ class CampbellResult:
     (``damped_modes``); None for a symmetric system (undamped).
     ``mesh_frequency_per_rpm`` is the first pair's mesh frequency [Hz per rpm] (None without
     a pair); ``excitations`` every pair's mesh orders and every shaft's 1× (``excitations``);
-    ``refined_critical`` the critical speeds ``campbell`` refined on the exact branches (None:
-    ``critical_speeds`` interpolates).
+    ``branch_slopes_hz_per_rpm`` (speeds × modes) each branch's exact df/d(rpm) [Hz/rpm] (None
+    with cross-coupled bearings), from which ``critical_speeds`` interpolates cubically.
     """
 
     rpm: np.ndarray
@@ -822,7 +821,7 @@ class CampbellResult:
     branch_whirl: tuple[str, ...] = ()
     branch_mac: np.ndarray | None = None
     branch_damping_ratios: np.ndarray | None = None
-    refined_critical: tuple[CriticalSpeed, ...] | None = None
+    branch_slopes_hz_per_rpm: np.ndarray | None = None
 
     def critical_speeds(self) -> tuple[CriticalSpeed, ...]:
         """The crossings of the branches with the excitation lines (``critical_speeds``)."""
@@ -837,20 +836,15 @@ def _brackets(rpm, values, slope):
     return g, r[g == 0], np.flatnonzero(g[:-1] * g[1:] < 0)
 
 
-def _false_position(r0, g0, r1, g1):
-    """The root of the line through (r0, g0) and (r1, g1)."""
-    return r0 - g0 * (r1 - r0) / (g1 - g0)
-
-
 def line_crossings(rpm, values, slope) -> np.ndarray:
     """The speeds where a branch ``values`` (one per ``rpm``) meets the line slope·rpm: at each
     sign change of g = values − slope·rpm between successive speeds, the root of g's linear
     interpolation, r = r_i − g_i (r_{i+1} − r_i)/(g_{i+1} − g_i) (a zero of g at a speed counts
     once). Exact where the branch is straight between the two speeds; otherwise its error falls
-    with the square of the speed step (``campbell`` refines it on the exact branches)."""
+    with the square of the speed step."""
     r = np.asarray(rpm, float)
     g, zeros, cross = _brackets(r, values, slope)
-    roots = _false_position(r[cross], g[cross], r[cross + 1], g[cross + 1])
+    roots = r[cross] - g[cross] * (r[cross + 1] - r[cross]) / (g[cross + 1] - g[cross])
     return np.sort(np.concatenate([zeros, roots]))
 
 
@@ -861,76 +855,85 @@ def _critical(result, branch: int, line, rpm) -> CriticalSpeed:
                          float(line.hz_per_rpm * rpm))
 
 
+HERMITE_BISECTIONS = 60
+"""Bisections of the cubic's root on [0, 1]: 2⁻⁶⁰ of the speed step, below float64's."""
+
+
+def hermite_crossing(r0, r1, f0, f1, s0, s1, slope):
+    """The root in [r0, r1] of g(r) = p(r) − slope·r, p the cubic Hermite interpolant of a branch
+    with values f0, f1 [Hz] and slopes s0, s1 [Hz/rpm] at r0, r1 [rpm] (g(r0), g(r1) of opposite
+    signs), by bisection. Its error falls with the fourth power of the speed step, the linear
+    interpolation's with the square."""
+    h = r1 - r0
+
+    def g(t):
+        t2, t3 = t * t, t * t * t
+        p = ((2 * t3 - 3 * t2 + 1) * f0 + (t3 - 2 * t2 + t) * h * s0 + (-2 * t3 + 3 * t2) * f1
+             + (t3 - t2) * h * s1)
+        return p - slope * (r0 + t * h)
+
+    lo, hi, g_lo = np.zeros_like(h), np.ones_like(h), g(np.zeros_like(h))
+    for _ in range(HERMITE_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        same = g(mid) * g_lo > 0
+        lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+    return r0 + 0.5 * (lo + hi) * h
+
+
 def critical_speeds(result) -> tuple[CriticalSpeed, ...]:
     """Critical speeds of a ``CampbellResult``: every crossing of every tracked branch
     (``branches_hz``; the sorted frequencies of a result without them) with every excitation
-    line (each pair's 1× and 2× mesh, each shaft's 1×; docs/theory.md §10.1), ordered by speed:
-    those ``campbell`` refined (``refined_critical``), else ``line_crossings``' interpolation."""
-    if result.refined_critical is not None:
-        return result.refined_critical
+    line (each pair's 1× and 2× mesh, each shaft's 1×; docs/theory.md §10.1), ordered by speed.
+    Between the two speeds around a sign change of f − h·rpm, the root of the cubic Hermite
+    interpolant of the branch through its exact slopes (``branch_slopes_hz_per_rpm``,
+    ``hermite_crossing``), or without slopes of the linear one (``line_crossings``)."""
     branches = result.branches_hz if result.branches_hz is not None else result.frequencies_hz
     branches = np.asarray(branches, float)
-    out = [_critical(result, b, line, r) for line in result.excitations
-           for b in range(branches.shape[1])
-           for r in line_crossings(result.rpm, branches[:, b], line.hz_per_rpm)]
-    return tuple(sorted(out, key=lambda c: (c.rpm, c.branch)))
-
-
-REFINE_STEPS = 5
-"""False-position (Illinois) steps on each critical speed, all of them in one batched solve
-per step."""
-
-
-def _refined_critical(result, shape_at, solve) -> tuple[CriticalSpeed, ...]:
-    """``critical_speeds`` of ``result`` refined by ``REFINE_STEPS`` false-position steps on the
-    exact branches, each bracket [r_i, r_{i+1}] narrowed to the side where g = f − h·r changes
-    sign (the Illinois rule halving the g of an end kept twice, for superlinear convergence).
-    ``solve(rpm)`` gives (frequencies [Hz] (k, w), amplitudes (k, d, w)) of the tracked
-    window at k speeds at once; the branch at an estimate is the mode of largest MAC with its
-    shape at the bracket's lower speed, ``shape_at(i, b)``."""
-    rpm = np.asarray(result.rpm, float).reshape(-1)
-    branches = np.asarray(result.branches_hz, float)
-    out, jobs = [], []
+    slopes = result.branch_slopes_hz_per_rpm
+    rpm = np.asarray(result.rpm, float)
+    out = []
     for line in result.excitations:
         for b in range(branches.shape[1]):
-            g, zeros, cross = _brackets(rpm, branches[:, b], line.hz_per_rpm)
-            out += [_critical(result, b, line, r) for r in zeros]
-            jobs += [[line, b, rpm[i], g[i], rpm[i + 1], g[i + 1], shape_at(i, b), 0]
-                     for i in cross]
-    for _ in range(REFINE_STEPS if jobs else 0):
-        guess = np.array([_false_position(*job[2:6]) for job in jobs])
-        freqs, amplitudes = solve(guess)
-        for job, r, f, eta in zip(jobs, guess, freqs, amplitudes):
-            g = f[np.argmax(mac(job[6][:, None], eta)[0])] - job[0].hz_per_rpm * r
-            side = 2 if g * job[3] > 0 else 4
-            job[side:side + 2] = (r, g)
-            if job[7] == side:  # Illinois: a bent branch would keep moving one end alone
-                job[7 - side] *= 0.5  # the other end's g (index 5 or 3)
-            job[7] = side
-    out += [_critical(result, job[1], job[0], _false_position(*job[2:6])) for job in jobs]
+            if slopes is None:
+                roots = line_crossings(rpm, branches[:, b], line.hz_per_rpm)
+            else:
+                _, zeros, i = _brackets(rpm, branches[:, b], line.hz_per_rpm)
+                f, s = branches[:, b], np.asarray(slopes, float)[:, b]
+                roots = np.concatenate([zeros, hermite_crossing(rpm[i], rpm[i + 1], f[i], f[i + 1],
+                                                                s[i], s[i + 1], line.hz_per_rpm)])
+            out += [_critical(result, b, line, r) for r in roots]
     return tuple(sorted(out, key=lambda c: (c.rpm, c.branch)))
 
 
 def _campbell_modes(lam, phi, unit_gyroscopic, speeds, window):
-    """Frequencies [Hz] (speeds × q) and the modal amplitudes η of the modes ``window``
-    (start, stop) (speeds × q × modes) over ``speeds`` [rad/s]."""
+    """Over ``speeds`` [rad/s]: the frequencies [Hz] (speeds × q), and of the modes ``window``
+    (start, stop) their amplitudes η (speeds × q × modes) and slopes df/d(rpm) [Hz/rpm].
+
+    The slope is exact (Hellmann–Feynman): the Hermitian H = −i·A of ``gyroscopic_amplitudes``
+    depends on the speed Ω through its block i·Ω·g₁ (g₁ = Φᵀ G₁ Φ at unit speed), so for a unit
+    eigenvector z = (z₁, z₂), z₂ = iω·η, dω/dΩ = z₂ᴴ (i·g₁) z₂ = ω²·i·ηᴴ g₁ η, and
+    df/d(rpm) = (dω/dΩ)/60."""
+    g1 = phi.T @ unit_gyroscopic @ phi
+
     def one(w):
         omega, eta = gyroscopic_amplitudes(lam, phi, w * unit_gyroscopic)
-        return omega, eta[:, window[0]:window[1]]
-    omega, eta = jax.vmap(one)(speeds)
-    return omega / (2 * jnp.pi), eta
+        omega_w, eta_w = omega[window[0]:window[1]], eta[:, window[0]:window[1]]
+        slope = jnp.real(1j * omega_w**2 * jnp.einsum("qm,qp,pm->m", jnp.conj(eta_w), g1, eta_w))
+        return omega / (2 * jnp.pi), eta_w, slope / 60
+    return jax.vmap(one)(speeds)
 
 
 _campbell_jit = jax.jit(_campbell_modes, static_argnums=(4,))
 
 
-def _branches(system, rpm, mass, freqs, amplitudes, shapes_last, zetas=None):
-    """Track the modes over speed (``track``) and label them at the last speed.
+def _branches(system, rpm, mass, freqs, amplitudes, shapes_last, slopes=None, zetas=None):
+    """The ``CampbellResult`` fields of the branches: the modes tracked over speed (``track``),
+    labelled at the last speed.
 
-    ``mass`` M; ``freqs`` (speeds × w) [Hz] and ``amplitudes`` (speeds × d × w) in the tracked
-    window, ``shapes_last`` (q × w) the physical shapes at the last speed; returns the
-    ``CampbellResult`` fields of the branches (all w; the caller keeps the listed ones) and the
-    order (speeds × w): branch b at speed i is the window's mode ``order[i, b]``."""
+    ``mass`` M; ``freqs`` (speeds × w) [Hz], ``amplitudes`` (speeds × d × w) and optionally
+    ``slopes`` [Hz/rpm] and damping ratios ``zetas`` (speeds × w) of the tracked window;
+    ``shapes_last`` (q × w) the physical shapes at the last speed. All w branches: the caller
+    keeps the listed ones (``_listed``)."""
     orders, macs = [np.arange(freqs.shape[1])], [np.ones(freqs.shape[1])]
     previous = amplitudes[0]
     for eta in amplitudes[1:]:
@@ -939,45 +942,21 @@ def _branches(system, rpm, mass, freqs, amplitudes, shapes_last, zetas=None):
         macs.append(m)
         previous = eta[:, order]
     orders = np.asarray(orders)
-    pick = lambda a: np.take_along_axis(np.asarray(a), orders, axis=1)  # noqa: E731
+    pick = lambda a: None if a is None else np.take_along_axis(np.asarray(a), orders, axis=1)  # noqa: E731
     frame, names = _frames(system)
     spins = np.asarray(system.shaft_speeds(rpm_to_rad_per_s(float(rpm[-1]))))
     shapes = _unit_peak(shapes_last[:, orders[-1]])
     labels, whirl = _labels(system, frame, names, _energy_shares(system, frame, mass, shapes),
                             shapes, spins)
     return dict(branches_hz=pick(freqs), branch_labels=labels, branch_whirl=whirl,
-                branch_mac=np.asarray(macs),
-                branch_damping_ratios=None if zetas is None else pick(zetas)), orders
+                branch_mac=np.asarray(macs), branch_slopes_hz_per_rpm=pick(slopes),
+                branch_damping_ratios=pick(zetas))
 
 
-def _listed(branches: dict, n: int) -> dict:
-    """The first ``n`` branches of ``_branches``' fields."""
-    return {k: (v[..., :n] if isinstance(v, np.ndarray) else v[:n]) if v is not None else None
-            for k, v in branches.items()}
-
-
-def _campbell_result(system, rpm, sorted_hz, n_rigid, listed, modes, solve, mass, physical,
-                     zetas=None):
-    """The ``CampbellResult``: ``modes`` = (frequencies [Hz] (speeds × w), amplitudes (speeds ×
-    d × w)) of the tracked window at the speeds ``rpm``, ``solve(rpm)`` the same at any speeds,
-    ``physical`` amplitudes → shapes; the branches tracked and labelled (``_branches``), the
-    first ``listed`` kept, their critical speeds refined (``_refined_critical``)."""
-    flat = rpm.reshape(-1)
-    fields = {}
-    if flat.size:
-        freqs, amplitudes = modes
-        fields, orders = _branches(system, flat, mass, freqs, amplitudes, physical(amplitudes[-1]),
-                                   zetas)
-        fields = _listed(fields, listed)
-        fields["branches_hz"] = fields["branches_hz"].reshape(rpm.shape + (listed,))
-    result = CampbellResult(rpm=rpm, frequencies_hz=sorted_hz, rigid_body_modes=n_rigid,
-                            mesh_frequency_per_rpm=_first_mesh(system),
-                            damping_ratios=None if zetas is None else zetas[..., :listed],
-                            excitations=excitations(system), **fields)
-    if not flat.size or rpm.ndim != 1:
-        return result
-    critical = _refined_critical(result, lambda i, b: amplitudes[i][:, orders[i, b]], solve)
-    return dataclasses.replace(result, refined_critical=critical)
+def _listed(branches: dict, n: int, shape) -> dict:
+    """The first ``n`` branches of ``_branches``' fields, the arrays shaped ``shape`` × n."""
+    return {k: v if v is None else (v[..., :n].reshape(shape + (n,)) if isinstance(v, np.ndarray)
+                                    else v[:n]) for k, v in branches.items()}
 
 
 def campbell(system, rpm, n_modes: int | None = None) -> CampbellResult:
@@ -987,8 +966,8 @@ def campbell(system, rpm, n_modes: int | None = None) -> CampbellResult:
     are computed once and only the gyroscopic stage is vmapped. With cross-coupled
     bearings (kxy ≠ kyx or cxy ≠ cyx) each speed gets the damped solve of
     ``damped_modes`` instead, one after another. The branches are tracked by shape over
-    the speeds in the order given (``_branches``) and their crossings with the excitation
-    lines refined on the exact branches (``_refined_critical``).
+    the speeds in the order given (``_branches``), with their exact slopes over speed
+    (``_campbell_modes``) for the critical speeds (``critical_speeds``).
     """
     rpm = np.asarray(rpm, dtype=float)
     unit = eqx.tree_at(lambda s: s.speed, system, jnp.asarray(1.0))
@@ -1001,24 +980,26 @@ def campbell(system, rpm, n_modes: int | None = None) -> CampbellResult:
     n_rigid = structural_rigid_count(system, mats, np.asarray(lam))
     q = len(lam)
     window = (n_rigid, q if n_modes is None else min(q, n_rigid + n_modes + TRACK_MARGIN))
-
-    def solve(speeds_rpm):
-        # Speeds in chunks of one compiled shape: the vmapped gyroscopic stage holds a
-        # 2q×2q complex matrix per speed, which for all speeds at once outgrows memory.
-        speeds = rpm_to_rad_per_s(np.asarray(speeds_rpm, float))
-        padded = np.concatenate([speeds, np.repeat(speeds[-1:], -len(speeds) % chunk)])
-        pieces = [tuple(np.asarray(x) for x in _campbell_jit(
-            lam, phi, mats.gyroscopic, jnp.asarray(padded[i:i + chunk]), window))
-            for i in range(0, len(padded), chunk)]
-        return tuple(np.concatenate([p[k] for p in pieces])[:len(speeds)] for k in (0, 1))
-
-    freqs, eta = solve(rpm.reshape(-1)) if rpm.size else (np.zeros((0, q)), None)
+    # Speeds in chunks of one compiled shape: the vmapped gyroscopic stage holds a
+    # 2q×2q complex matrix per speed, which for all speeds at once outgrows memory.
+    speeds = rpm_to_rad_per_s(rpm.reshape(-1))
+    padded = np.concatenate([speeds, np.repeat(speeds[-1:], -len(speeds) % chunk)])
+    pieces = [tuple(np.asarray(x) for x in _campbell_jit(
+        lam, phi, mats.gyroscopic, jnp.asarray(padded[i:i + chunk]), window))
+        for i in range(0, len(padded), chunk)]
     stop = None if n_modes is None else n_rigid + n_modes
-    sorted_hz = freqs.reshape(rpm.shape + freqs.shape[1:])[..., n_rigid:stop]
-    in_window = lambda r: (lambda f, e: (f[:, window[0]:window[1]], e))(*solve(r))  # noqa: E731
-    return _campbell_result(system, rpm, sorted_hz, n_rigid, sorted_hz.shape[-1],
-                            (freqs[:, window[0]:window[1]], eta), in_window, mats.mass,
-                            lambda amplitudes: np.asarray(phi) @ amplitudes)
+    if not pieces:
+        return CampbellResult(rpm=rpm, frequencies_hz=np.zeros(rpm.shape + (0,)),
+                              rigid_body_modes=n_rigid, mesh_frequency_per_rpm=_first_mesh(system),
+                              excitations=excitations(system))
+    freqs, eta, slopes = (np.concatenate([p[k] for p in pieces])[:len(speeds)] for k in range(3))
+    listed = freqs[:, n_rigid:stop].shape[1]
+    branches = _branches(system, rpm.reshape(-1), mats.mass, freqs[:, window[0]:window[1]], eta,
+                         np.asarray(phi) @ eta[-1], slopes=slopes)
+    freqs = freqs.reshape(rpm.shape + freqs.shape[1:])
+    return CampbellResult(rpm=rpm, frequencies_hz=freqs[..., n_rigid:stop], rigid_body_modes=n_rigid,
+                          mesh_frequency_per_rpm=_first_mesh(system), excitations=excitations(system),
+                          **_listed(branches, listed, rpm.shape))
 
 
 def _first_mesh(system) -> float | None:
@@ -1041,20 +1022,23 @@ def _campbell_cross_coupled(system, unit, rpm, n_modes):
     flexible = phi[:, n_rigid:]
     to_modal = flexible.T @ np.asarray(mats.mass)  # η = Φfᵀ M u
     unit_g = np.asarray(mats.gyroscopic)
-
-    def damped(speeds_rpm):
-        """(frequencies [Hz], amplitudes, damping ratios) of the window at each speed."""
-        out = [damped_modes(lam, phi, n_rigid, w * unit_g, mats.bearing_damping, dofs, skew)
-               for w in rpm_to_rad_per_s(np.asarray(speeds_rpm, float))]
-        return (np.asarray([o[:window] for o, _, _, _ in out]).reshape(-1, window) / (2 * np.pi),
-                np.asarray([to_modal @ u[:, :window] for _, _, u, _ in out]),
-                np.asarray([z[:window] for _, z, _, _ in out]).reshape(-1, window))
-
-    freqs, amplitudes, zetas = damped(rpm.reshape(-1))
-    sorted_hz = freqs.reshape(rpm.shape + (window,))[..., :width]
-    return _campbell_result(system, rpm, sorted_hz, n_rigid, width, (freqs, amplitudes),
-                            lambda r: damped(r)[:2], mats.mass, lambda eta: flexible @ eta,
-                            zetas.reshape(rpm.shape + (window,)))
+    freqs, zetas, amplitudes = [], [], []
+    for w in rpm_to_rad_per_s(rpm.reshape(-1)):
+        omega, zeta, shapes, _ = damped_modes(lam, phi, n_rigid, w * unit_g, mats.bearing_damping,
+                                              dofs, skew)
+        freqs.append(omega[:window] / (2 * np.pi))
+        zetas.append(zeta[:window])
+        amplitudes.append(to_modal @ shapes[:, :window])
+    branches = {}
+    if amplitudes:
+        branches = _listed(_branches(system, rpm.reshape(-1), mats.mass, np.asarray(freqs),
+                                     amplitudes, shapes[:, :window], zetas=np.asarray(zetas)),
+                           width, rpm.shape)
+    freqs = np.asarray(freqs).reshape(rpm.shape + (window,))[..., :width]
+    zetas = np.asarray(zetas).reshape(rpm.shape + (window,))[..., :width]
+    return CampbellResult(rpm=rpm, frequencies_hz=freqs, rigid_body_modes=n_rigid,
+                          mesh_frequency_per_rpm=_first_mesh(system), damping_ratios=zetas,
+                          excitations=excitations(system), **branches)
 
 
 def _speed_ratio(system, pair):

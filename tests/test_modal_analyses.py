@@ -84,9 +84,10 @@ def test_a_skew_seal_makes_the_forward_mode_unstable():
 
 
 def test_critical_speeds_are_the_branch_crossings_of_the_excitation_lines(diagram):
-    """Interpolated: against an independent linear interpolation of the tracked branches and
-    the 1× line. Refined (``campbell``'s): a mode of ``modal`` at each reported speed sits on the
-    line (the eigenvalues at that speed, from a second ``campbell`` at those speeds alone)."""
+    """Linear: against an independent linear interpolation of the tracked branches and the 1×
+    line. Cubic (with the branches' exact slopes, the default): a mode of a second ``campbell``
+    at each reported speed sits on the line, to 1 % on this coarse grid (21 000 rpm steps) where
+    the linear one is up to 8 % off in speed."""
     (line,) = diagram.excitations  # the rotor's 1x: no gear pair
     assert line.name == "shaft rotor 1x" and line.hz_per_rpm == pytest.approx(1 / 60, rel=1e-14)
     expected = []
@@ -95,22 +96,29 @@ def test_critical_speeds_are_the_branch_crossings_of_the_excitation_lines(diagra
         for i in np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:])):
             bracket = sorted([(g[i], SPEEDS[i]), (g[i + 1], SPEEDS[i + 1])])
             expected.append((np.interp(0.0, *zip(*bracket)), b + 1))
-    interpolated = dataclasses.replace(diagram, refined_critical=None).critical_speeds()
-    assert [c.branch for c in interpolated] == [b for _, b in sorted(expected)]
-    np.testing.assert_allclose([c.rpm for c in interpolated], sorted(r for r, _ in expected),
-                               rtol=1e-12)
-    refined = diagram.critical_speeds()
-    assert len(refined) == len(interpolated) >= 6
-    assert {c.whirl for c in refined} == {"forward", "backward"}
-    np.testing.assert_allclose([c.frequency_hz for c in refined], [c.rpm / 60 for c in refined],
+    linear = dataclasses.replace(diagram, branch_slopes_hz_per_rpm=None).critical_speeds()
+    assert [c.branch for c in linear] == [b for _, b in sorted(expected)]
+    np.testing.assert_allclose([c.rpm for c in linear], sorted(r for r, _ in expected), rtol=1e-12)
+    cubic = diagram.critical_speeds()
+    assert len(cubic) == len(linear) >= 6
+    assert {c.whirl for c in cubic} == {"forward", "backward"}
+    np.testing.assert_allclose([c.frequency_hz for c in cubic], [c.rpm / 60 for c in cubic],
                                rtol=1e-14)
-    exact = gj.campbell(ROTOR, [c.rpm for c in refined], n_modes=10).frequencies_hz
-    for c, f in zip(refined, exact):
-        assert np.min(np.abs(f - c.frequency_hz)) < 1e-6 * c.frequency_hz, c
-    # the coarse grid's interpolation is off by up to 8 % where the branch bends most
-    worst = max(abs(a.rpm / b.rpm - 1) for a, b in zip(interpolated, refined))
-    assert 1e-4 < worst < 0.1
+    exact = gj.campbell(ROTOR, [c.rpm for c in cubic], n_modes=10).frequencies_hz
+    errors = [np.min(np.abs(f - c.frequency_hz)) / c.frequency_hz for c, f in zip(cubic, exact)]
+    assert max(errors) < 1e-2 and np.median(errors) < 1e-4
+    worst = max(abs(a.rpm / b.rpm - 1) for a, b in zip(linear, cubic))
+    assert 0.03 < worst < 0.1
     np.testing.assert_allclose(line_crossings([0.0, 1.0, 2.0], [2.0, 1.0, 4.0], 1.0), [1.0])
+
+
+def test_branch_slopes_are_the_derivative_over_speed():
+    """The exact df/d(rpm) of every branch (Hellmann–Feynman) against a central difference."""
+    step = 2.0
+    result = gj.campbell(ROTOR, [20000.0 - step, 20000.0, 20000.0 + step], n_modes=8)
+    difference = (result.branches_hz[2] - result.branches_hz[0]) / (2 * step)
+    np.testing.assert_allclose(result.branch_slopes_hz_per_rpm[1], difference, rtol=1e-5)
+    assert np.max(np.abs(difference)) > 1e-2  # the forward 3rd mode rises by ~0.02 Hz per rpm
 
 
 def test_tracked_branches_cross_where_the_sorted_frequencies_swap(diagram):
