@@ -23,6 +23,10 @@ from ._dynamics import reduce as reduce
 from ._fit import FitResult as FitResult  # noqa: E402
 from ._fit import fit as fit
 from ._fit import read_measurement as read_measurement
+from ._frf import FrequencyResponse as FrequencyResponse  # noqa: E402
+from ._frf import UnbalanceResponse as UnbalanceResponse
+from ._frf import frf as frf
+from ._frf import unbalance_response as unbalance_response
 from ._geometry import PairGeometry as PairGeometry  # noqa: E402
 from ._geometry import gear_blank_inertia as gear_blank_inertia
 from ._geometry import pair_geometry as pair_geometry
@@ -60,6 +64,8 @@ from ._simulate import Settings as Settings
 from ._simulate import simulate as simulate
 from ._stability import StabilityResult as StabilityResult  # noqa: E402
 from ._stability import stability as stability
+from ._ste import StaticTransmissionError as StaticTransmissionError  # noqa: E402
+from ._ste import static_transmission_error as static_transmission_error
 from ._steady import steady_state as steady_state  # noqa: E402
 from ._study import Study as Study  # noqa: E402
 from ._study import study as study
@@ -72,7 +78,7 @@ from ._validation import ModelError as ModelError  # noqa: E402
 
 def __getattr__(name):
     # Figures import matplotlib, which most uses (and the CLI without --plot) do not need.
-    if name in ("campbell_figure", "response_figure", "sweep_figure"):
+    if name in ("campbell_figure", "mode_shape_figure", "response_figure", "sweep_figure"):
         from . import _plot
 
         return getattr(_plot, name)

@@ -32,6 +32,7 @@ import sys
 from pathlib import Path
 
 from ._files import OutputError, check_writable, write_or_rescue
+from ._progress import status
 from ._validation import IntegrationError, ModelError
 
 MAX_SPEEDS = 10_000
@@ -116,8 +117,9 @@ def _modes(text: str) -> int:
     return _integer(text)
 
 
-def _speed_range(text: str) -> tuple[float, float, int]:
-    valid = f"valid: START:STOP:COUNT with 0 <= START <= STOP [rpm] and COUNT an integer in [1, {MAX_SPEEDS}]"
+def _speed_range(text: str, unit: str = "rpm", what: str = "speeds") -> tuple[float, float, int]:
+    valid = (f"valid: START:STOP:COUNT with 0 <= START <= STOP [{unit}] and COUNT an integer in "
+             f"[1, {MAX_SPEEDS}]")
     parts = text.split(":")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP:COUNT; {valid}")
@@ -132,8 +134,24 @@ def _speed_range(text: str) -> tuple[float, float, int]:
     if not 1 <= count <= MAX_SPEEDS:
         raise argparse.ArgumentTypeError(f"{text} is out of range (COUNT = {count}); {valid}")
     if count > 1 and stop == start:
-        raise argparse.ArgumentTypeError(f"{text}: COUNT = {count} speeds need STOP > START; {valid}")
+        raise argparse.ArgumentTypeError(f"{text}: COUNT = {count} {what} need STOP > START; {valid}")
     return start, stop, count
+
+
+def _frequency_range(text: str) -> tuple[float, float, int]:
+    """``frf --hz START:STOP:COUNT``: frequencies [Hz] >= 0 by ``_speed_range``'s rules."""
+    return _speed_range(text, "Hz", "frequencies")
+
+
+def _eccentricity(text: str) -> float:
+    """``unbalance --eccentricity``: a gear's eccentricity [m], as a disk's valid range."""
+    from ._frf import MAX_ECCENTRICITY_M
+
+    valid = f"; valid range: 0 to {MAX_ECCENTRICITY_M:g} m"
+    value = _number(text, valid)
+    if not 0 <= value <= MAX_ECCENTRICITY_M:
+        raise argparse.ArgumentTypeError(f"{text} is out of range{valid}")
+    return value
 
 
 def _speed_span(text: str) -> tuple[float, float]:
@@ -335,7 +353,15 @@ def _parser() -> _Parser:
     p.add_argument("--modes", type=_modes, help=f"flexible modes to list (default {DEFAULT_MODES}; "
                    "more than the model has is an error)")
     p.add_argument("--output", type=_output_path, metavar="FILE.csv",
-                   help="write the modes as CSV: mode, frequency_hz, label, whirl")
+                   help="write the modes as CSV: mode, frequency_hz, label, whirl (and with "
+                        "--damped damping_ratio, log_decrement, stable)")
+    p.add_argument("--damped", action="store_true",
+                   help="solve the damped gyroscopic system with the model's damping (Rayleigh or "
+                        "mesh dampers, and the bearings): damped frequencies, damping ratios and "
+                        "logarithmic decrements, a mode with negative damping flagged unstable")
+    p.add_argument("--shapes", type=_plot_path, metavar="FILE.png",
+                   help="plot the mode shapes along the shafts, one panel per mode (the first "
+                        "six listed)")
 
     p = model_command("campbell", "Campbell diagram: natural frequencies over input-shaft speed")
     p.add_argument("--rpm", type=_speed_range, required=True, metavar="START:STOP:COUNT",
@@ -345,6 +371,10 @@ def _parser() -> _Parser:
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="write the diagram to FILE")
     p.add_argument("--output", type=_output_path, metavar="FILE.csv",
                    help="write the diagram's data as CSV: rpm, then mode_<k>_hz per mode")
+    p.add_argument("--criticals", type=_output_path, metavar="FILE.csv",
+                   help="write the critical speeds (the branches' crossings with every 1x shaft "
+                        "and 1x, 2x mesh line) as CSV: excitation, branch, label, whirl, rpm, "
+                        "frequency_hz")
     p.add_argument("--no-mesh", action="store_true",
                    help="also compute the system without mesh coupling (kg = k0 = 0) and show "
                         "it side by side")
@@ -368,7 +398,7 @@ def _parser() -> _Parser:
     p.add_argument("--param", dest="params", type=_grid_param, action="append", default=[],
                    metavar="NAME=START:STOP:COUNT",
                    help="sweep a parameter too, COUNT values evenly spaced in the unit of its name "
-                        "(repeatable: a cartesian grid; needs --output FILE.npz, resumable)")
+                        "(repeatable: a cartesian grid; needs --output FILE.npz|.nc|.zarr, resumable)")
     p.add_argument("--chunk", type=_modes,
                    help="speeds (with --param: design-speed runs on each device) per compiled batch "
                         "(default 16; with --param: 16 on a CPU, from the memory of a GPU)")
@@ -381,8 +411,13 @@ def _parser() -> _Parser:
                         "share the grid's chunks through the --output folder (docs/scale.md)")
     p.add_argument("--output", type=_output_path, metavar="FILE.csv|FILE.npz",
                    help="write the per-speed statistics as CSV (units in the header); with --param "
-                        "the grid as .npz (README: Parameter grids)")
-    p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot the sweep")
+                        "the grid as .npz, .nc (netCDF) or .zarr (README: Parameter grids)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="plot the sweep; with --param the grid: lines over speed, one per value of "
+                        "the parameter, or a map (many values, or two parameters)")
+    p.add_argument("--plot-key", metavar="STAT",
+                   help="with --param: the statistic --plot draws, a key of the grid (default "
+                        "dte_rms_m, in µm; gamma_* in %%; the gear-centre ones of the driving gear)")
 
     p = model_command("stability", "parametric stability of the mesh over speed: the largest "
                       "Floquet multiplier |mu| of the time-varying mesh stiffness (unstable > 1)")
@@ -456,6 +491,57 @@ def _parser() -> _Parser:
                         "default: the first pair)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png", help="plot measured vs fitted")
 
+    p = model_command("ste", "mesh stiffness and static transmission error, unloaded and loaded, "
+                      "over one mesh cycle of the driving gear's roll angle, with their mesh-order "
+                      "harmonics")
+    p.add_argument("--pair", metavar="NAME",
+                   help="the gear pair, by name (a gear train; default: the first pair)")
+    p.add_argument("--samples", type=_ste_samples, default=256, metavar="N",
+                   help="mesh phases over the cycle (default 256)")
+    p.add_argument("--torque", type=_number, metavar="NM",
+                   help="input torque T1 [N m] of the loaded STE (default: the model's)")
+    p.add_argument("--harmonics", type=_modes, default=10, metavar="N",
+                   help="mesh orders 1..N listed (default 10; at most (samples - 1)/2)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write one row per phase: roll_angle_deg, mesh_stiffness_n_per_m, "
+                        "unloaded_ste_m, loaded_ste_m")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="plot kg and the STEs over the roll angle and the harmonics by order")
+
+    p = model_command("frf", "frequency response of the DTE to a harmonic unit static "
+                      "transmission error at a mesh, the mesh at its mean stiffness: amplitude "
+                      "and phase over frequency, natural frequencies marked")
+    p.add_argument("--hz", type=_frequency_range, metavar="START:STOP:COUNT",
+                   help="frequencies [Hz] >= 0, COUNT of them evenly spaced (default: 0 to 1.5 "
+                        "times the highest retained mode)")
+    p.add_argument("--rpm", type=_speed, help="input-shaft speed [rpm] of the gyroscopic terms "
+                   "(default: the model's)")
+    p.add_argument("--pair", metavar="NAME",
+                   help="the excited and observed gear pair, by name (default: the first pair)")
+    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
+                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
+                        "(default: twice the highest mesh frequency and STOP, at least 2000 Hz)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write one row per frequency (amplitudes, phases; units in the header)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="Bode plot: |DTE/e| and phase over frequency")
+
+    p = model_command("unbalance", "1x response of each gear centre (LOA, OLOA) and of the DTE "
+                      "to the gear's mass eccentricity over input-shaft speed")
+    p.add_argument("--rpm", type=_speed_range, required=True, metavar="START:STOP:COUNT",
+                   help="input-shaft speeds [rpm] >= 0, COUNT of them evenly spaced")
+    p.add_argument("--eccentricity", type=_eccentricity, metavar="M",
+                   help="every gear's eccentricity [m] (default: the model's; 1 um on every "
+                        "gear when it has none)")
+    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
+                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
+                        "(default: twice the highest mesh frequency, at least 2000 Hz)")
+    p.add_argument("--output", type=_output_path, metavar="FILE.csv",
+                   help="write one row per speed, per gear its 1x frequency, force and "
+                        "amplitudes (units in the header)")
+    p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
+                   help="plot the gear-centre and DTE amplitudes over speed")
+
     model_command("geometry", "gear-pair geometry and mean mesh stiffness of every pair")
     model_command("parameters", "the parameter names that --set accepts, with their values")
 
@@ -527,16 +613,37 @@ def _modal(args) -> None:
     from ._modal import modal
 
     system = _load(args)
-    result = modal(system, rpm=args.rpm, n_modes=args.modes or DEFAULT_MODES)
+    result = modal(system, rpm=args.rpm, n_modes=args.modes or DEFAULT_MODES, damping=args.damped)
     _check_modes(args, len(result.frequencies_hz), result.rigid_body_modes)
+    damped = result.damping_ratios is not None
     if args.output is not None:
-        _write_csv(args, {"mode": range(1, len(result.frequencies_hz) + 1),
-                          "frequency_hz": result.frequencies_hz, "label": list(result.labels),
-                          "whirl": list(result.whirl)})
+        columns = {"mode": range(1, len(result.frequencies_hz) + 1),
+                   "frequency_hz": result.frequencies_hz, "label": list(result.labels),
+                   "whirl": list(result.whirl)}
+        if damped:
+            columns |= {"damping_ratio": result.damping_ratios,
+                        "log_decrement": result.log_decrements,
+                        "stable": ["no" if u else "yes" for u in result.unstable]}
+        _write_csv(args, columns)
+    if args.shapes is not None:
+        from ._plot import mode_shape_figure
+
+        figure = mode_shape_figure(result, title=args.model)
+        _write(args, "--shapes", lambda f: figure.savefig(f, format=args.shapes.suffix[1:].lower(),
+                                                          dpi=150))
     if args.json:
-        _emit({"model": args.model, "rpm": result.rpm, "rigid_body_modes": result.rigid_body_modes,
+        out = {"model": args.model, "rpm": result.rpm, "rigid_body_modes": result.rigid_body_modes,
                "frequencies_hz": [float(f) for f in result.frequencies_hz],
-               "labels": list(result.labels), "whirl": list(result.whirl)})
+               "labels": list(result.labels), "whirl": list(result.whirl),
+               "shapes": {shape.name: shape.to_json() for shape in result.shapes}}
+        if damped:
+            out |= {"damping": result.damping,
+                    "damping_ratios": [float(z) for z in result.damping_ratios],
+                    "log_decrements": [float(d) for d in result.log_decrements],
+                    "unstable": [bool(u) for u in result.unstable]}
+        if args.shapes in args.written:
+            out["shapes_plot"] = str(args.shapes)
+        _emit(out)
     else:
         print(f"model: {args.model}")
         print(result.table())
@@ -555,6 +662,15 @@ def _campbell_table(result, title: str) -> str:
         width = max(len(line.name) for line in result.excitations)
         lines.append("excitation lines [Hz per rpm of the input shaft]:")
         lines += [f"  {line.name:<{width}}  {line.hz_per_rpm:.6g}" for line in result.excitations]
+    critical = result.critical_speeds()
+    lines.append(f"critical speeds (branches tracked by mode shape, crossing the excitation lines): "
+                 f"{len(critical) or 'none in the range'}")
+    if critical:
+        width = max(len(c.excitation) for c in critical)
+        lines.append(f"  {'excitation':<{width}}  {'branch':>6}  {'speed [rpm]':>12}  "
+                     f"{'frequency [Hz]':>14}  {'whirl':<8}  label")
+        lines += [f"  {c.excitation:<{width}}  {c.branch:>6}  {c.rpm:>12.1f}  {c.frequency_hz:>14.2f}  "
+                  f"{c.whirl:<8}  {c.label}" for c in critical]
     return "\n".join(lines)
 
 
@@ -591,6 +707,13 @@ def _campbell(args) -> None:
                  if args.no_mesh else None)
     if args.output is not None:
         _write_csv(args, _campbell_columns(rpm, result, uncoupled))
+    critical = result.critical_speeds()
+    if args.criticals is not None:
+        from ._files import write_csv
+
+        rows = {key: [c.to_json()[key] for c in critical] for key in
+                ("excitation", "branch", "label", "whirl", "rpm", "frequency_hz")}
+        _write(args, "--criticals", lambda f: write_csv(f, rows))
     if args.plot is not None:
         from ._plot import campbell_figure
 
@@ -600,12 +723,18 @@ def _campbell(args) -> None:
                "frequencies_hz": np.asarray(result.frequencies_hz, float).tolist(),
                "rigid_body_modes": result.rigid_body_modes,
                "mesh_frequency_per_rpm": result.mesh_frequency_per_rpm,
-               "excitations": [line.to_json() for line in result.excitations]}
+               "excitations": [line.to_json() for line in result.excitations],
+               "branches_hz": np.asarray(result.branches_hz, float).tolist(),
+               "branch_labels": list(result.branch_labels), "branch_whirl": list(result.branch_whirl),
+               "critical_speeds": [c.to_json() for c in critical]}
         if uncoupled is not None:
             out["frequencies_hz_no_mesh"] = np.asarray(uncoupled.frequencies_hz, float).tolist()
             out["rigid_body_modes_no_mesh"] = uncoupled.rigid_body_modes
+            out["critical_speeds_no_mesh"] = [c.to_json() for c in uncoupled.critical_speeds()]
         if args.plot in args.written:
             out["plot"] = str(args.plot)
+        if args.criticals in args.written:
+            out["criticals"] = str(args.criticals)
         _emit(out)
         return
     print(f"model: {args.model}")
@@ -618,11 +747,14 @@ def _campbell(args) -> None:
 _GEOMETRY_ROWS = (
     ("teeth", "Z1, Z2", ""), ("contact_ratio_transverse", "transverse contact ratio εα", ""),
     ("contact_ratio_overlap", "overlap ratio εβ", ""), ("contact_ratio_total", "total contact ratio ε", ""),
-    ("pitch_radii_m", "pitch radii r1, r2", "m"), ("base_radii_m", "base radii Rb1, Rb2", "m"),
-    ("tip_radii_m", "tip radii ra1, ra2", "m"), ("centre_distance_m", "centre distance a", "m"),
-    ("normal_module_m", "normal module mn", "m"), ("base_pitch_m", "transverse base pitch pbt", "m"),
-    ("line_of_action_m", "line of action ug (tangent to tangent)", "m"),
-    ("active_path_m", "active path of contact (start, end) on U", "m"),
+    ("transverse_module_mm", "transverse module mt", "mm"), ("normal_module_mm", "normal module mn", "mm"),
+    ("face_width_mm", "face width b", "mm"), ("helix_angle_deg", "helix angle β", "deg"),
+    ("transverse_pressure_angle_deg", "transverse pressure angle φ", "deg"),
+    ("pitch_radii_mm", "pitch radii r1, r2", "mm"), ("base_radii_mm", "base radii Rb1, Rb2", "mm"),
+    ("tip_radii_mm", "tip radii ra1, ra2", "mm"), ("centre_distance_mm", "centre distance a", "mm"),
+    ("base_pitch_mm", "transverse base pitch pbt", "mm"),
+    ("line_of_action_mm", "line of action ug (tangent to tangent)", "mm"),
+    ("active_path_mm", "active path of contact (start, end) on U", "mm"),
     ("base_helix_angle_deg", "base helix angle βb", "deg"),
     ("plane_of_action_angle_deg", "plane-of-action angle ψ", "deg"),
     ("rotation", "driving gear spins about", ""),
@@ -723,7 +855,9 @@ def _simulate(args) -> None:
     if args.output is not None:
         _write_csv(args, {**Response.csv_columns(response), **_pair_columns(response)})
     if args.plot is not None:
-        _write_figure(args, Response.figure(response, title=args.model))
+        from ._plot import response_figure
+
+        _write_figure(args, response_figure(response, title=args.model))
     if args.json:
         # summary()["pairs"] holds every pair's statistics, the first's also under today's keys
         _emit({"model": args.model, "coupling": args.coupling, **Response.to_json(response), **note})
@@ -785,16 +919,44 @@ def _grid_param(text: str) -> tuple[str, tuple[float, float, int]]:
     return name.strip(), (start, stop, count)
 
 
+def _grid_statistics(coupling: str, method: str) -> tuple[str, ...]:
+    """The statistics a --param grid of this coupling and method holds (``_grid``'s layout)."""
+    from ._grid import CONTACT, SOLVER, STATISTICS
+
+    own = STATISTICS + CONTACT + (SOLVER if method == "harmonic" else ())
+    if coupling != "both":
+        return own
+    return own + tuple("simplified_" + key for key in own) + ("gamma_loa", "gamma_oloa")
+
+
+def _check_grid_plot(args) -> None:
+    """``--plot`` of a grid, checked before anything is computed: ``--plot-key`` one of the
+    grid's statistics, and two varying axes at most (``_plot.grid_figure``)."""
+    if args.plot is None:
+        if args.plot_key is not None:
+            raise ModelError(f"--plot-key {args.plot_key} chooses what --plot FILE.png draws; "
+                             "give --plot too")
+        return
+    keys = _grid_statistics(args.coupling, args.method)
+    if (args.plot_key or "dte_rms_m") not in keys:
+        raise ModelError(f"--plot-key {args.plot_key!r} is not a statistic of this grid "
+                         f"(--coupling {args.coupling}, --method {args.method}); valid: {', '.join(keys)}")
+    varying = [name for name, (_, _, count) in [*args.params, ("--rpm", args.rpm)] if count > 1]
+    if len(varying) > 2:
+        raise ModelError(f"--plot draws two varying grid axes at most; this grid varies {len(varying)} "
+                         f"({', '.join(varying)}): give one of them COUNT 1, or plot a slice of the "
+                         ".npz (gearjax.load_grid)")
+
+
 def _sweep_grid(args, rpm) -> None:
     import numpy as np
 
     from ._grid import grid_sweep
 
-    if args.output is None or args.output.suffix.lower() not in (".npz", ".nc"):
-        raise ModelError(f"--param needs --output FILE.npz or FILE.nc (got {str(args.output)!r}): "
+    if args.output is None or args.output.suffix.lower() not in (".npz", ".nc", ".zarr"):
+        raise ModelError(f"--param needs --output FILE.npz, FILE.nc or FILE.zarr (got {str(args.output)!r}): "
                          "the grid's labelled arrays, written chunk by chunk so that a rerun resumes")
-    if args.plot is not None:
-        raise ModelError("--plot is not available with --param; plot the .npz (gearjax.load_grid)")
+    _check_grid_plot(args)
     if args.direction is not None:
         raise ModelError(f"--direction {args.direction} is not available with --param: a grid "
                          "runs every point from rest; sweep one design at a time instead")
@@ -806,6 +968,10 @@ def _sweep_grid(args, rpm) -> None:
                         output=args.output, devices=args.devices, **_settings(args))
     if result.meta["process"] != 0:  # process 0 reports the grid of a distributed run
         return
+    if args.plot is not None:
+        from ._plot import grid_figure
+
+        _write_figure(args, grid_figure(result, key=args.plot_key or "dte_rms_m", title=args.model))
     if args.json:
         _emit({"model": args.model, **result.to_json(), "output": str(args.output)})
         return
@@ -822,6 +988,9 @@ def _sweep(args) -> None:
     rpm = np.linspace(start, stop, count)
     if args.params:
         return _sweep_grid(args, rpm)
+    if args.plot_key is not None:
+        raise ModelError(f"--plot-key {args.plot_key} is for a --param grid's --plot; a sweep's "
+                         "--plot draws its statistics over speed")
     for flag, given in (("--devices", args.devices is not None), ("--distributed", args.distributed)):
         if given:
             raise ModelError(f"{flag} is for a --param grid, whose chunks it spreads; a sweep of one "
@@ -1000,11 +1169,78 @@ def _response_curve(args) -> None:
     print(_response_curve_table(curve, args.model, args.coupling))
 
 
+def _ste_samples(text: str) -> int:
+    from ._ste import MIN_SAMPLES
+
+    return _integer(text, MIN_SAMPLES)
+
+
+def _ste(args) -> None:
+    from ._ste import static_transmission_error
+
+    system = _load(args)
+    pair = None if args.pair is None else _pair_name(system, args.pair)
+    result = static_transmission_error(system, pair=pair, samples=args.samples, torque=args.torque,
+                                       harmonics=args.harmonics)
+    if args.output is not None:
+        _write_csv(args, result.csv_columns())
+    if args.plot is not None:
+        _write_figure(args, result.figure(title=args.model))
+    if args.json:
+        written = {"plot": str(args.plot)} if args.plot in args.written else {}
+        _emit({"model": args.model, **result.to_json(), **written})
+        return
+    print(result.table(args.model))
+
+
+def _frf(args) -> None:
+    import numpy as np
+
+    from ._frf import frf
+
+    system = _load(args)
+    pair = None if args.pair is None else _pair_name(system, args.pair)
+    hz = None if args.hz is None else np.linspace(*args.hz)
+    result = frf(system, hz=hz, rpm=args.rpm, pair=pair, cutoff_hz=args.cutoff_hz)
+    _analysis_outputs(args, result)
+
+
+def _unbalance(args) -> None:
+    import numpy as np
+
+    from ._frf import unbalance_response
+
+    result = unbalance_response(_load(args), np.linspace(*args.rpm), args.eccentricity,
+                                cutoff_hz=args.cutoff_hz)
+    if result.note:
+        sys.stderr.write(f"gearjax: note: {result.note}\n")
+    _analysis_outputs(args, result)
+
+
+def _analysis_outputs(args, result) -> None:
+    """--output, --plot and --json or the table of a result with ``csv_columns``, ``figure``,
+    ``to_json`` and ``table``."""
+    if args.output is not None:
+        _write_csv(args, result.csv_columns())
+    if args.plot is not None:
+        _write_figure(args, result.figure(title=args.model))
+    if args.json:
+        written = {"plot": str(args.plot)} if args.plot in args.written else {}
+        _emit({"model": args.model, **result.to_json(), **written})
+        return
+    print(f"model: {args.model}")
+    print(result.table())
+
+
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
+             "frf": _frf, "unbalance": _unbalance,
+             "ste": _ste,
              "simulate": _simulate, "sweep": _sweep, "stability": _stability,
              "response-curve": _response_curve,
              "sensitivity": _sensitivity, "optimise": _optimise,
              "fit": _fit, "parameters": _parameters, "case": _case}
+QUICK = frozenset({"geometry", "parameters", "case"})
+"""The commands that answer at once (no solve): no status line."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1038,7 +1274,8 @@ def _run(argv) -> int:
             from ._distributed import initialize
 
             initialize()
-        _COMMANDS[args.command](args)
+        with status(args.command, args.command not in QUICK and sys.stderr.isatty()):
+            _COMMANDS[args.command](args)
     except ModelError as err:
         # One raised from an OSError is a file that the library writes itself and could not
         # (the chunks of a --param grid, which stay for a rerun): computed, not a bad input.

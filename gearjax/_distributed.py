@@ -6,10 +6,9 @@ Within a process a grid step runs one chunk on each local device at once, as a `
 over a one-axis device mesh: each device runs its own batch, of the same shape on any device
 count, so that the results do not depend on that count to the last bit, and each device's
 adaptive while-loops stop on their own (a ``pmap`` or a sharded ``vmap`` would keep every
-device stepping until the slowest run of all has finished). On an accelerator a device's batch
-is the one-device program's vmapped batch; CPU devices take their runs one at a time
-(``_grid._batch_sharded`` says why), which rounds in the last bits otherwise than one CPU
-device's vmapped batch (a few 1e-15, relative).
+device stepping until the slowest run of all has finished). A device's batch is vmapped; on
+CPU devices its LAPACK calls run one matrix at a time (``_grid._run_step`` says why), on one
+device as on many.
 
 Across processes nothing is exchanged but a few integers: every process derives the same list
 of chunks from the same arguments, process 0 says which are still missing from the chunk

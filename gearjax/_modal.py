@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
 
+from . import _linalg as linalg
 from ._assembly import (
     assemble,
     bearing_skew,
@@ -54,8 +55,9 @@ from ._assembly import (
     pair_state,
     without_skew,
 )
+from ._files import dataset
 from ._mesh import local_frame
-from ._units import rad_per_s_to_rpm, rpm_to_rad_per_s
+from ._units import mm_to_m, rad_per_s_to_rpm, rpm_to_rad_per_s
 
 MODAL_COPIES = 16
 """Dense q×q arrays at the peak of ``modal`` at rest (measured 13.8: assembly, Cholesky,
@@ -85,14 +87,14 @@ def symmetric_eigh(a):
     any rotation of each other, and the natural frequencies do not depend on which, so
     those coefficients are set to zero. Returns the tuple (w, v).
     """
-    w, v = jnp.linalg.eigh(a)
+    w, v = linalg.eigh(a)
     return w, v
 
 
 @symmetric_eigh.defjvp
 def _symmetric_eigh_jvp(primals, tangents):
     (a,), (da,) = primals, tangents
-    w, v = jnp.linalg.eigh(a)
+    w, v = linalg.eigh(a)
     projected = v.T @ da @ v
     gap = w[None, :] - w[:, None]
     repeated = jnp.abs(gap) <= 1e-13 * jnp.max(jnp.abs(w))  # includes the diagonal
@@ -102,7 +104,7 @@ def _symmetric_eigh_jvp(primals, tangents):
 
 def mass_normalised_modes(mass, stiffness):
     """λ (ascending) and Φ with Φᵀ M Φ = I, Φᵀ K Φ = diag(λ), of K φ = λ M φ."""
-    chol = jnp.linalg.cholesky(mass)
+    chol = linalg.cholesky(mass)
     a = solve_triangular(chol, solve_triangular(chol, stiffness, lower=True).T, lower=True)
     lam, psi = symmetric_eigh(0.5 * (a + a.T))
     return lam, solve_triangular(chol.T, psi, lower=False)
@@ -122,7 +124,7 @@ def gyroscopic_amplitudes(lam, phi, gyroscopic):
     root = jnp.where(positive, jnp.sqrt(jnp.where(positive, lam, 1.0)), 0.0)
     g = phi.T @ gyroscopic @ phi
     state = jnp.block([[jnp.zeros((q, q)), jnp.diag(root)], [-jnp.diag(root), -g]])
-    mu, z = jnp.linalg.eigh(-1j * state)
+    mu, z = linalg.eigh(-1j * state)
     omega, z = mu[q:], z[:, q:]  # the non-negative half of the ± pairs
     return omega, z[q:] / (1j * jnp.where(omega > 0, omega, 1.0))
 
@@ -498,6 +500,58 @@ class ModalResult:
             lines.append(f"{i + 1:>4}  {f:>14.2f}  {w:<8}  {lab}")
         return "\n".join(lines)
 
+    def to_xarray(self):
+        """The modes as an ``xarray.Dataset`` over ``mode`` (1, 2, … as the table numbers them;
+        xarray is an optional dependency), each variable with its ``units``:
+
+        - ``frequencies_hz``, ``labels``, ``whirl``; when damped ``damping_ratios``,
+          ``log_decrements``, ``unstable`` (1 where the mode grows: netCDF stores no booleans)
+          and the eigenvalues λ as ``eigenvalue_real``, ``eigenvalue_imag`` [1/s];
+        - ``mode_shape_real``, ``mode_shape_imag`` (mode, node, direction): ``mode_shapes`` per
+          node of all shafts in order and per DOF (x, y, z, theta_x, theta_y, theta_z), and the
+          rigid-body modes' (real) ``rigid_body_shapes`` over (rigid, node, direction);
+        - ``shape_x``, ``shape_y``, ``shape_theta_z`` (mode, node): ``shapes`` as drawn, with
+          the coordinates ``node_shaft`` (the shaft's name) and ``position_m`` along the shaft;
+        - ``energy`` (mode, shaft, motion): the kinetic-energy share of each shaft's LOA, OLOA,
+          axial and torsional motion, the shares the labels come from.
+
+        ``rpm``, ``rigid_body_modes`` and ``damping`` are attributes."""
+        def per_node(shapes):  # (DOFs, modes) → (modes, nodes, 6)
+            shapes = np.asarray(shapes)
+            return np.moveaxis(shapes.reshape(shapes.shape[0] // 6, 6, shapes.shape[1]), -1, 0)
+
+        shape = per_node(self.mode_shapes)
+        variables = {"frequencies_hz": self.frequencies_hz, "labels": np.array(self.labels, dtype=str),
+                     "whirl": np.array(self.whirl, dtype=str), "mode_shape_real": shape.real,
+                     "mode_shape_imag": shape.imag, "rigid_body_shape": per_node(self.rigid_body_shapes)}
+        if self.damping_ratios is not None:
+            s = np.asarray(self.eigenvalues)
+            variables |= {"damping_ratios": self.damping_ratios, "log_decrements": self.log_decrements,
+                          "unstable": self.unstable.astype(np.int8), "eigenvalue_real": s.real,
+                          "eigenvalue_imag": s.imag}
+        if self.shapes:
+            variables |= {f"shape_{k}": np.concatenate([getattr(sh, k) for sh in self.shapes], axis=1)
+                          for k in ("x", "y", "theta_z")}
+            variables |= {"node_shaft": np.concatenate([[sh.name] * len(sh.position_mm)
+                                                        for sh in self.shapes]),
+                          "position_m": mm_to_m(np.concatenate([sh.position_mm for sh in self.shapes]))}
+        coords = {"mode": np.arange(1, len(self.frequencies_hz) + 1),
+                  "direction": ["x", "y", "z", "theta_x", "theta_y", "theta_z"]}
+        if self.energy:
+            shafts = list(dict.fromkeys(j for j, _ in self.energy[0]))
+            motions = list(dict.fromkeys(c for _, c in self.energy[0]))
+            variables["energy"] = np.array([[[share[(j, c)] for c in motions] for j in shafts]
+                                            for share in self.energy])
+            coords |= {"shaft": [self.shapes[j].name for j in shafts] if self.shapes else shafts,
+                       "motion": motions}
+        along = ("mode", "node", "direction")
+        dims = {"mode_shape_real": along, "mode_shape_imag": along, "rigid_body_shape": ("rigid", *along[1:]),
+                "energy": ("mode", "shaft", "motion"), "node_shaft": ("node",), "position_m": ("node",)}
+        ds = dataset(variables, lambda k, ndim: dims.get(k, ("mode", "node")[:ndim]), coords,
+                     {"rpm": self.rpm, "rigid_body_modes": self.rigid_body_modes, "damping": self.damping},
+                     units={"eigenvalue_real": "1/s", "eigenvalue_imag": "1/s"})
+        return ds.set_coords([k for k in ("node_shaft", "position_m") if k in ds])
+
 
 def _ordinal(n: int) -> str:
     return f"{n}{ {1: 'st', 2: 'nd', 3: 'rd'}.get(n if n < 20 else n % 10, 'th') }"
@@ -736,14 +790,23 @@ def mesh_hz_per_rpm(system, pair) -> float:
 
 def excitations(system, orders=MESH_ORDERS) -> tuple[Excitation, ...]:
     """The Campbell diagram's excitation lines: ``orders`` × every pair's mesh frequency, then
-    every shaft's once per revolution, named "PAIR mesh Nx" and "shaft SHAFT 1x"."""
+    every shaft's once per revolution, named "PAIR mesh Nx" and "shaft SHAFT 1x" (without
+    the kind's word where the name has it already: "mesh 1x", "driving shaft 1x")."""
     from ._simulate import pair_names  # _simulate imports this module through _dynamics
 
-    lines = [Excitation(f"{name} mesh {k}x", "mesh", name, k, k * mesh_hz_per_rpm(system, pair))
+    lines = [Excitation(f"{_named(name, 'mesh')} {k}x", "mesh", name, k, k * mesh_hz_per_rpm(system, pair))
              for pair, name in zip(system.pairs, pair_names(system)) for k in orders]
-    lines += [Excitation(f"shaft {shaft.name} 1x", "shaft", shaft.name, 1, float(hz))
+    lines += [Excitation(f"{_named(shaft.name, 'shaft')} 1x", "shaft", shaft.name, 1, float(hz))
               for shaft, hz in zip(system.shafts, shaft_hz_per_rpm(system))]
     return tuple(lines)
+
+
+def _named(name: str, kind: str) -> str:
+    """An excitation source as its line's name says it: "stage1 mesh", "shaft rotor", but
+    "mesh" and "driving shaft" as they are."""
+    if kind in name.split():
+        return name
+    return f"{name} {kind}" if kind == "mesh" else f"{kind} {name}"
 
 
 TRACK_MARGIN = 4
@@ -826,6 +889,53 @@ class CampbellResult:
     def critical_speeds(self) -> tuple[CriticalSpeed, ...]:
         """The crossings of the branches with the excitation lines (``critical_speeds``)."""
         return critical_speeds(self)
+
+    def to_xarray(self):
+        """The diagram as an ``xarray.Dataset`` (xarray is an optional dependency), each
+        variable with its ``units``, named as the fields are:
+
+        - over (rpm, mode): ``frequencies_hz`` sorted at each speed, ``damping_ratios``;
+        - over (rpm, branch): the tracked ``branches_hz``, ``branch_mac``,
+          ``branch_damping_ratios``, ``branch_slopes_hz_per_rpm`` [Hz/rpm]; over branch
+          ``branch_labels`` and ``branch_whirl`` (modes and branches numbered from 1);
+        - over ``excitation`` (the lines by name): ``excitation_kind``, ``excitation_source``,
+          ``excitation_order``, ``excitation_hz_per_rpm`` [Hz/rpm];
+        - over ``critical``: the ``critical_speeds``, ``critical_excitation``,
+          ``critical_branch``, ``critical_label``, ``critical_whirl``, ``critical_rpm``,
+          ``critical_frequency_hz``.
+
+        ``rigid_body_modes`` and ``mesh_frequency_per_rpm`` [Hz/rpm] are attributes."""
+        branched = self.branches_hz is not None
+        lines, critical = self.excitations, self.critical_speeds()
+        variables = {"frequencies_hz": self.frequencies_hz, "damping_ratios": self.damping_ratios,
+                     "branches_hz": self.branches_hz, "branch_mac": self.branch_mac,
+                     "branch_damping_ratios": self.branch_damping_ratios,
+                     "branch_slopes_hz_per_rpm": self.branch_slopes_hz_per_rpm,
+                     "branch_labels": np.array(self.branch_labels, dtype=str) if branched else None,
+                     "branch_whirl": np.array(self.branch_whirl, dtype=str) if branched else None,
+                     "excitation_kind": np.array([x.kind for x in lines], dtype=str),
+                     "excitation_source": np.array([x.source for x in lines], dtype=str),
+                     "excitation_order": np.array([x.order for x in lines], dtype=int),
+                     "excitation_hz_per_rpm": np.array([x.hz_per_rpm for x in lines], dtype=float)}
+        for key, kind in (("excitation", str), ("branch", int), ("label", str), ("whirl", str),
+                          ("rpm", float), ("frequency_hz", float)):
+            variables[f"critical_{key}"] = np.array([getattr(c, key) for c in critical], dtype=kind)
+
+        def dims(key, ndim):
+            if key.startswith(("excitation_", "critical_")):
+                return (key.split("_")[0],)
+            return ("rpm", "branch")[2 - ndim:] if key.startswith("branch") else ("rpm", "mode")
+
+        modes = np.shape(self.frequencies_hz)[-1]
+        coords = {"rpm": self.rpm, "mode": np.arange(1, modes + 1),
+                  "excitation": np.array([x.name for x in lines], dtype=str)}
+        if branched:
+            coords["branch"] = np.arange(1, np.shape(self.branches_hz)[-1] + 1)
+        attrs = {"rigid_body_modes": self.rigid_body_modes}
+        if self.mesh_frequency_per_rpm is not None:
+            attrs["mesh_frequency_per_rpm"] = self.mesh_frequency_per_rpm
+        return dataset(variables, dims, coords, attrs,
+                       units={k: "Hz/rpm" for k in ("branch_slopes_hz_per_rpm", "excitation_hz_per_rpm")})
 
 
 def _brackets(rpm, values, slope):

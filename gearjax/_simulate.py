@@ -684,6 +684,7 @@ class Response:
     pair_loa: np.ndarray | None = None
     pair_oloa: np.ndarray | None = None
     mesh_frequency_hz: tuple[float, ...] = ()
+    teeth: tuple[float, ...] = ()  # the first pair's (Z_driving, Z_driven): the spectrum's sidebands
     # a train's statistics from the torus (``torus_summary``), which the histories of a window
     # shorter than its period cannot give; None: from the histories
     statistics: dict | None = None
@@ -872,6 +873,7 @@ def simulate(system, *, rpm=None, torque=None, settings: Settings | None = None,
         pair_mesh_force=out["pair_mesh_force"], pair_mesh_stiffness=out["pair_mesh_stiffness"],
         pair_loa=out["pair_loa"], pair_oloa=out["pair_oloa"],
         mesh_frequency_hz=tuple(mesh_frequencies(system, float(system.speed))[0].tolist()),
+        teeth=tuple(float(z) for z in system.pairs[0].teeth),
         statistics=torus_summary(out["torus"]) if "torus" in out else None,
         contact={k: out["pair_" + k] for k in CONTACT} if "pair_" + CONTACT[0] in out else None,
         **({"harmonics": int(out["harmonics"]), "residual": float(out["residual"]),

@@ -183,7 +183,8 @@ def fake_response(n=16):
     pair = np.column_stack([np.sin(t), np.cos(t)])
     summary = {"rpm": 100.0, "dte_rms_m": float("nan"), "dte_pp_m": 1e-6, "loa_rms_m": [0.0, float("inf")],
                "oloa_rms_m": [0.0, 0.0], "mesh_force_rms_n": 1.0, "mesh_force_mean_n": 2.0,
-               "mesh_force_min_n": 1.0, "tension_fraction": 0.0, "contact_loss": False}
+               "mesh_force_min_n": 1.0, "mesh_force_max_n": 3.0, "dynamic_factor": 1.5,
+               "tension_fraction": 0.0, "contact_loss": False}
     solver = {"method": "time", "harmonics": None, "residual": None, "floquet_max": None,
               "tail_energy": None}
     return SimpleNamespace(time=t, dte=np.sin(t), dte_transverse=np.sin(t), mesh_force=np.cos(t),

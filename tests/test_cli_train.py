@@ -40,7 +40,8 @@ def mesh_hz_per_rpm():
     return {"stage1": TEETH[0] * shaft["input"], "stage2": TEETH[2] * shaft["intermediate"]}
 
 
-FIRST_PAIR_KEYS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n")
+FIRST_PAIR_KEYS = ("dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_mean_n", "mesh_force_max_n",
+                   "dynamic_factor")
 
 
 def test_simulate_reports_every_pair(capsys, model, tmp_path):

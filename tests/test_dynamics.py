@@ -225,7 +225,9 @@ def test_dynamic_factor_matches_frequency_response():
     amplitude, torque = 5e-6, 100.0
     for rpm, expected in ((2400.0, None), (60.0, 1.0)):
         system = pair_system(ef=amplitude, torque=torque, rpm=rpm)
-        summary = simulate(system).summary()
+        response = simulate(system)
+        assert response.teeth == (30.0, 30.0)  # the spectrum's sidebands (Response.figure)
+        summary = response.summary()
         rb1 = float(gj.pair_geometry(system.pairs[0], 1).base_radii[0])
         assert summary["mesh_force_mean_n"] == pytest.approx(torque / rb1, rel=1e-9)
         if expected is None:

@@ -318,23 +318,19 @@ def test_cli_plot_key_needs_plot(tmp_path, capsys, stand_in_grid):
     assert code == 2 and "give --plot too" in capsys.readouterr().err and not stand_in_grid
 
 
-def test_cli_simulate_plot_passes_the_models_teeth(tmp_path, capsys, monkeypatch):
-    """``simulate --plot`` draws the first pair's shaft-rate sidebands: it hands the model's
-    teeth to the figure (yu2017: 50/50, ``gearjax parameters``)."""
-    import gearjax._plot as plot_module
+def test_a_runs_own_teeth_place_the_sidebands(tmp_path, capsys, monkeypatch):
+    """``simulate --plot`` draws the first pair's shaft-rate sidebands from the run's own
+    ``teeth`` (``Response.teeth``, which ``simulate`` sets): the same markers as given by hand."""
+    import dataclasses
 
-    seen = {}
-    draw = plot_module.response_figure
-
-    def recorded(response, title=None, teeth=None):
-        seen.update(title=title, teeth=teeth)
-        return draw(response, title=title, teeth=teeth)
-
-    monkeypatch.setattr("gearjax._simulate.simulate", lambda system, **options: synthetic_response())
-    monkeypatch.setattr(plot_module, "response_figure", recorded)
+    response = dataclasses.replace(synthetic_response(), teeth=TEETH)
+    by_hand = synthetic_response()
+    marks = [[line.get_xdata().tolist() for line in fig.axes[-1].lines if line.get_marker() in "v^"]
+             for fig in (response_figure(response), response_figure(by_hand, teeth=TEETH))]
+    assert marks[0] == marks[1] and marks[0]
+    monkeypatch.setattr("gearjax._simulate.simulate", lambda system, **options: response)
     plot = tmp_path / "run.png"
     assert main(["simulate", "yu2017", "--plot", str(plot)]) == 0, capsys.readouterr().err
-    assert seen == {"title": "yu2017", "teeth": (50.0, 50.0)}
     assert plot.read_bytes()[:4] == b"\x89PNG"
 
 
@@ -359,9 +355,10 @@ def test_gallery_entries_are_valid_commands_and_the_page_is_current(tmp_path):
     names = [name for name, _, _ in module.ENTRIES]
     assert len(set(names)) == len(names)
     for name, _, argv in module.ENTRIES:
-        assert argv.count("{png}") == 1 and argv[argv.index("{png}") - 1] == "--plot", name
+        flag = argv[argv.index("{png}") - 1]
+        assert argv.count("{png}") == 1 and flag in ("--plot", "--shapes"), name
         args = _parser().parse_args([w.replace("{png}", str(tmp_path / f"{name}.png"))
                                      .replace("{scratch}", str(tmp_path)) for w in argv])
-        assert args.plot == tmp_path / f"{name}.png"
+        assert getattr(args, flag[2:]) == tmp_path / f"{name}.png"
         assert (module.FOLDER / f"{name}.png").is_file(), f"python3 docs/gallery.py {name} draws it"
     assert module.PAGE.read_text(encoding="utf-8") == module.page(module.ENTRIES)
