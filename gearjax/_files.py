@@ -18,7 +18,10 @@
 - ``savez``: ``np.savez``'s format with fixed entry dates, so that the same arrays always give
   the same bytes (a grid computed by any number of processes, or resumed, is the same file).
 - ``dataset``: a result as an ``xarray.Dataset`` (xarray is an optional dependency), each
-  variable and coordinate with its ``units`` attribute read from its name.
+  variable and coordinate with its ``units`` attribute read from its name;
+  ``parameter_units``: the units of its variables over named parameters.
+- ``write_folder_atomic``, ``write_zarr``: a folder (a zarr store) written beside its
+  destination and renamed over it, so that a failed write leaves the old one.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import csv
 import io
 import os
 import secrets
+import shutil
 import tempfile
 import zipfile
 from collections.abc import Callable
@@ -36,7 +40,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ._units import output_unit
+from ._units import output_unit, unit
 from ._validation import ModelError
 
 Writer = Callable[[BinaryIO], object]
@@ -85,7 +89,7 @@ def check_writable(path) -> None:
     destination's folder; an existing file is never touched.
     """
     target = _target(path)
-    if target.is_dir():
+    if target.is_dir() and target.suffix.lower() != ".zarr":  # a zarr store is a folder
         raise ModelError(f"{str(path)!r} is a directory, not a file")
     folder = target.parent
     if folder.exists() and not folder.is_dir():
@@ -223,3 +227,75 @@ def dataset(variables: dict, dims, coords: dict, attrs: dict, units: dict | None
             for k, v in variables.items() if v is not None}
     axes = {k: (k, np.asarray(v), attributes(k, np.asarray(v))) for k, v in coords.items()}
     return xr.Dataset(data, axes, attrs=attrs)
+
+
+def parameter_units(ds, names, variables: dict):
+    """``ds`` with a ``unit`` coordinate over its ``parameter`` dimension (``names``: each
+    parameter's unit, read from its name) and the ``units`` attribute of each of ``variables``
+    {name: its unit given a parameter's}: set where every parameter gives the same, removed
+    where they differ (a variable has one unit; ``unit`` then says each parameter's)."""
+    units = [unit(n) for n in names]
+    ds = ds.assign_coords(unit=("parameter", units))
+    for key, of in variables.items():
+        shown = {of(u) for u in units}
+        if len(shown) == 1:
+            ds[key].attrs["units"] = shown.pop()
+        else:
+            ds[key].attrs.pop("units", None)
+    return ds
+
+
+def _remove(path: Path):
+    """Remove the file or folder ``path`` if there is one."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def write_folder_atomic(path, write: Callable[[Path], object]) -> None:
+    """Write the folder ``path`` by ``write(folder)`` into ``NAME.tmp`` beside it, then rename
+    it in place: the old ``path`` (folder or file) is first renamed to ``NAME.old`` and removed
+    once the new one is there. A folder cannot be renamed over a folder, hence two renames: a
+    kill between them leaves both under those names, and a failed write leaves the old ``path``
+    as it was. The fixed names let the next run remove a killed run's leftovers. Raises
+    ``OSError``."""
+    target = _target(path)
+    tmp, old = (target.with_name(f"{target.name}.{end}") for end in ("tmp", "old"))
+    _remove(tmp)
+    _remove(old)
+    try:
+        write(tmp)
+        moved = target.exists() or target.is_symlink()
+        if moved:
+            os.rename(target, old)
+        try:
+            os.rename(tmp, target)
+        except BaseException:
+            if moved:
+                os.rename(old, target)
+            raise
+    except BaseException:
+        with contextlib.suppress(OSError):
+            _remove(tmp)
+        raise
+    with contextlib.suppress(OSError):  # the new store is in place; the old one is garbage
+        _remove(old)
+
+
+def zarr():
+    """The zarr module, or ``ModelError`` saying how to install it (an optional dependency)."""
+    try:
+        import zarr
+    except ImportError:
+        raise ModelError("this needs zarr, an optional dependency: pip install zarr") from None
+    return zarr
+
+
+def write_zarr(path, ds) -> None:
+    """The ``xarray.Dataset`` ``ds`` as the zarr store (a folder) ``path``, atomically
+    (``write_folder_atomic``). In zarr's format 2 under zarr 3 too: its text arrays have a
+    specification there (in format 3 not yet), and zarr 2 reads it."""
+    options = {"zarr_format": 2} if int(zarr().__version__.split(".")[0]) >= 3 else {}
+    write_folder_atomic(path, lambda folder: ds.to_zarr(folder, mode="w-", **options))

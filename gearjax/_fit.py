@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._bounds import box
-from ._files import read_text
+from ._files import dataset, parameter_units, read_text
 from ._minimise import minimise
 from ._overrides import apply_overrides
 from ._progress import Progress
@@ -255,6 +255,42 @@ class FitResult:
                      "points": len(self.measurement.points), "rpm": self.rpm.tolist(),
                      **({"pair": self.pair} if self.pair is not None else {})},
         }
+
+    def to_xarray(self):
+        """The fit as an ``xarray.Dataset`` (xarray is an optional dependency), each variable
+        with its ``units``: ``measured_<kind>_m`` and ``fitted_<kind>_m`` over the data's
+        ``time_s`` (a history) or ``rpm`` (a statistic per speed); ``estimates`` and
+        ``uncertainty`` (1σ) over ``parameter``, ``covariance`` over (parameter, parameter_2),
+        in the unit of each name (the ``unit`` coordinate; a variable over parameters of
+        different units has no ``units``: ``_files.parameter_units``); every start's
+        ``start_values`` and ``start_estimates`` (start, parameter), ``start_loss``,
+        ``start_iterations`` and ``start_evaluations``. ``loss``, ``kind``, ``source`` (the
+        data file), ``pair`` where named and, for a history, its speed ``rpm`` are attributes."""
+        data, names = self.measurement, list(self.names)
+        axis = "time_s" if data.kind == "dte" else "rpm"
+
+        def per_start(key):
+            return np.array([[s[key][n] for n in names] for s in self.starts], float).reshape(-1, len(names))
+
+        variables = {f"measured_{data.kind}_m": data.values, f"fitted_{data.kind}_m": self.fitted,
+                     "estimates": self.estimates, "uncertainty": self.uncertainty,
+                     "covariance": self.covariance, "start_values": per_start("start"),
+                     "start_estimates": per_start("estimate"),
+                     **{f"start_{k}": np.array([s[k] for s in self.starts]) for k in
+                        ("loss", "iterations", "evaluations")}}
+        dims = {"estimates": ("parameter",), "uncertainty": ("parameter",),
+                "covariance": ("parameter", "parameter_2"), "start_values": ("start", "parameter"),
+                "start_estimates": ("start", "parameter"),
+                **dict.fromkeys(("start_loss", "start_iterations", "start_evaluations"), ("start",))}
+        attrs = {"loss": self.loss, "kind": data.kind, "source": data.source,
+                 **({"pair": self.pair} if self.pair is not None else {}),
+                 **({"rpm": float(self.rpm[0])} if data.kind == "dte" else {})}
+        ds = dataset(variables, lambda k, _: dims.get(k, (axis,)),
+                     {axis: data.points, "parameter": names, "parameter_2": names,
+                      "start": np.arange(len(self.starts))}, attrs)
+        return parameter_units(ds, names, {"estimates": lambda u: u, "uncertainty": lambda u: u,
+                                           "start_values": lambda u: u, "start_estimates": lambda u: u,
+                                           "covariance": lambda u: u if u == "1" else f"({u})^2"})
 
     def table(self, model: str, coupling: str, data: str) -> str:
         """The text ``gearjax fit`` prints: the estimates with their 1σ, the loss and the

@@ -29,6 +29,7 @@ import numpy as np
 
 from ._assembly import assemble, bearing_skew, bearing_xy_dofs, without_skew
 from ._dynamics import check_supports, cross_coupled, mode_count, reduce, undamped_spectrum
+from ._files import dataset
 from ._modal import gyroscopic_modes, mass_normalised_modes, natural_frequencies, shaft_hz_per_rpm
 from ._simulate import mesh_frequencies, output_rows, pair_names
 from ._steady import at_speed
@@ -241,6 +242,20 @@ class FrequencyResponse:
                 "peak_hz": self.peak_hz,
                 **{k: np.asarray(v, float).tolist() for k, v in self.csv_columns().items()}}
 
+    def to_xarray(self):
+        """The functions over ``frequency_hz`` as an ``xarray.Dataset`` (xarray is an optional
+        dependency), named as ``csv_columns`` names them (amplitude and phase, and H_δ's real
+        and imaginary parts: netCDF stores no complex numbers), each with its ``units``;
+        ``natural_frequencies_hz`` over ``natural``; the scalars of ``to_json`` as attributes."""
+        columns = self.csv_columns()
+        axis = columns.pop("frequency_hz")
+        return dataset({**columns, "natural_frequencies_hz": self.natural_frequencies_hz},
+                       lambda k, _: ("natural",) if k == "natural_frequencies_hz" else ("frequency_hz",),
+                       {"frequency_hz": axis},
+                       {"rpm": self.rpm, "pair": self.pair, "cutoff_hz": self.cutoff_hz,
+                        "retained_modes": self.retained_modes, "peak_hz": self.peak_hz,
+                        "mean_mesh_stiffness_n_per_m": self.mean_mesh_stiffness_n_per_m})
+
     def table(self) -> str:
         amp = self.dte_per_error_amplitude_m_per_m
         lines = [f"DTE per unit static transmission error at pair '{self.pair}', {self.rpm:g} rpm "
@@ -366,6 +381,19 @@ class UnbalanceResponse:
                          for g, (name, pair, e) in enumerate(zip(self.gears, self.pairs,
                                                                  self.eccentricity_m))}}
         return {**out, "note": self.note} if self.assumed else out
+
+    def to_xarray(self):
+        """The amplitudes over ``rpm`` × ``gear`` (the gears by name) as an ``xarray.Dataset``
+        (xarray is an optional dependency), each with its ``units``; ``eccentricity_m`` and the
+        coordinate ``pair`` over ``gear``; ``assumed_eccentricity`` (1: the unit eccentricity of
+        ``note``, which is then an attribute too) an attribute."""
+        per_gear = {"frequency_hz": self.frequency_hz, "force_n": self.force_n,
+                    "loa_amplitude_m": self.loa_amplitude_m, "oloa_amplitude_m": self.oloa_amplitude_m,
+                    "dte_amplitude_m": self.dte_amplitude_m, "pair": np.array(self.pairs, dtype=str),
+                    "eccentricity_m": self.eccentricity_m}
+        attrs = {"assumed_eccentricity": int(self.assumed), **({"note": self.note} if self.assumed else {})}
+        return dataset(per_gear, lambda k, ndim: ("rpm", "gear")[2 - ndim:],
+                       {"rpm": self.rpm, "gear": list(self.gears)}, attrs).set_coords("pair")
 
     def table(self) -> str:
         lines = [self.note] if self.assumed else []

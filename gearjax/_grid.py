@@ -49,7 +49,7 @@ import numpy as np
 
 from . import _distributed as distributed
 from . import _linalg as linalg
-from ._files import dataset, savez, write_atomic, xarray
+from ._files import dataset, savez, write_atomic, write_zarr, xarray, zarr
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
 from ._progress import Progress
@@ -278,7 +278,7 @@ def _check_writable(folder: Path):
 
 def _check_destinations(output: Path, folder: Path):
     """Before anything is computed: ``output`` can be written, ``folder`` can hold the chunks."""
-    if output.is_dir():
+    if output.is_dir() and output.suffix.lower() != ".zarr":  # a zarr store is a folder
         raise ModelError(f"{output} is a folder; give the output as a file name, FILE.npz")
     if not output.parent.is_dir():
         state = "is not a folder" if output.parent.exists() else "does not exist"
@@ -438,12 +438,15 @@ class GridResult:
         return out
 
     def save(self, path):
-        """Write the grid (atomically): a ``.npz`` file, or for a ``.nc`` name netCDF
-        (``to_xarray``; xarray needed)."""
+        """Write the grid (atomically): a ``.npz`` file, for a ``.nc`` name netCDF and for a
+        ``.zarr`` name a zarr store, a folder (``to_xarray``; xarray needed, and zarr)."""
         path = Path(path)
-        if path.suffix.lower() == ".nc":
+        suffix = path.suffix.lower()
+        if suffix == ".nc":
             data = bytes(self.to_xarray().to_netcdf())
             _write_atomic(path, lambda f: f.write(data))
+        elif suffix == ".zarr":
+            write_zarr(path, self.to_xarray())
         else:
             _write_atomic(path, lambda f: savez(f, self.arrays()))
 
@@ -606,18 +609,19 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
       group is padded, so every chunk of a group has one compiled shape. None: the chunk of
       the grid being resumed from ``output``'s folder, else one that fits the device
       (``_distributed.chunk_for``: 16 on a CPU, from the memory of an accelerator).
-    - ``output``: a ``.npz`` path (or ``.nc``: netCDF, through xarray): write the result
-      there, and each finished chunk to the folder ``<output>.chunks/`` as it goes
-      (atomically, ``_Store``), with a manifest holding ``_identity`` (model, grid, settings,
-      versions). A run with the same arguments resumes from the chunks that verify as its
-      own and computes the others; one with other arguments starts afresh. The folder is
-      removed once the result is written, and kept when that fails (``ModelError`` naming
-      both: a rerun writes the file without computing). Both places are checked before
-      anything is computed. The file's bytes depend on the result alone (``_files.savez``).
-      Required in a distributed run, whose processes share their chunks through that folder.
+    - ``output``: a ``.npz`` path (or ``.nc``: netCDF, or ``.zarr``: a zarr store, a folder;
+      both through xarray): write the result there, and each finished chunk to the folder
+      ``<output>.chunks/`` as it goes (atomically, ``_Store``), with a manifest holding
+      ``_identity`` (model, grid, settings, versions). A run with the same arguments resumes
+      from the chunks that verify as its own and computes the others; one with other arguments
+      starts afresh. The folder is removed once the result is written, and kept when that
+      fails (``ModelError`` naming both: a rerun writes the file without computing). Both
+      places are checked before anything is computed. An ``.npz`` file's bytes depend on the
+      result alone (``_files.savez``). Required in a distributed run, whose processes share
+      their chunks through that folder.
     - ``devices``: how many of this process's devices to use (default: all), one chunk on each
-      at a time; the result is the same to the last bit on any count above one (on CPU
-      devices, to a few 1e-15 of one device's: ``_batch_sharded``).
+      at a time; within a process the result is the same to the last bit on any count
+      (``_run_step``).
     - ``progress``: a progress bar on stderr (default: on a terminal, with more than one chunk).
     - ``allow_failures``: return failed points as NaN (``status`` ≠ 0) instead of raising
       ``IntegrationError`` (which is raised after ``output`` is written).
@@ -659,8 +663,10 @@ def grid_sweep(system, params, rpm, *, coupling: str = "full", chunk: int | None
         output = Path(output)
         folder = Path(str(output) + ".chunks")
         _check_destinations(output, folder)
-        if output.suffix.lower() == ".nc":
-            xarray()  # before anything is computed
+        if output.suffix.lower() in (".nc", ".zarr"):  # before anything is computed
+            xarray()
+            if output.suffix.lower() == ".zarr":
+                zarr()
     speeds = rpm_to_rad_per_s(rpm)
     groups = _groups(system, grid, speeds, settings)
     if chunk is None:

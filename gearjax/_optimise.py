@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._bounds import box
+from ._files import dataset, parameter_units
 from ._minimise import minimise
 from ._overrides import apply_overrides, parameter
 from ._progress import Progress
@@ -95,6 +96,38 @@ class OptimisationResult:
         if self.check is not None:
             out["check"] = self.check
         return out
+
+    def to_xarray(self):
+        """The run as an ``xarray.Dataset`` (xarray is an optional dependency), each variable
+        with its ``units``: ``objective`` [the response's unit] and ``parameter_value`` over
+        ``step`` (× ``parameter``); ``initial_parameters`` and ``parameters`` (the best
+        iterate's) over ``parameter``, in the unit of each name (the ``unit`` coordinate; a
+        variable over parameters of different units has no ``units``:
+        ``_files.parameter_units``); with the re-simulation, ``initial_per_speed`` and
+        ``final_per_speed`` over ``rpm``. ``response``, ``reduce``, ``unit``, ``initial``,
+        ``final``, ``best_step``, ``pair`` where named and the re-simulation's ``check_initial``,
+        ``check_final`` and ``check_improved`` (1 or 0) are attributes."""
+        names = list(self.names)
+        variables = {"objective": [h["objective"] for h in self.history],
+                     "parameter_value": np.array([[h["parameters"][n] for n in names] for h in self.history],
+                                                 float).reshape(-1, len(names)),
+                     "initial_parameters": [self.initial_parameters[n] for n in names],
+                     "parameters": [self.parameters[n] for n in names]}
+        attrs = {"response": self.response, "reduce": self.reduce, "unit": self.unit,
+                 "initial": self.initial, "final": self.final, "best_step": self.best_step,
+                 **({"pair": self.pair} if self.pair is not None else {})}
+        if self.check is not None:
+            variables |= {k: self.check[k] for k in ("initial_per_speed", "final_per_speed")}
+            attrs |= {"check_initial": self.check["initial"], "check_final": self.check["final"],
+                      "check_improved": int(self.check["improved"])}
+        dims = {"objective": ("step",), "parameter_value": ("step", "parameter"),
+                "initial_per_speed": ("rpm",), "final_per_speed": ("rpm",)}
+        ds = dataset(variables, lambda k, _: dims.get(k, ("parameter",)),
+                     {"step": [h["step"] for h in self.history], "parameter": names, "rpm": self.rpm},
+                     attrs, units=dict.fromkeys(("objective", "initial_per_speed", "final_per_speed"),
+                                                self.unit or "1"))
+        return parameter_units(ds, names, dict.fromkeys(("parameter_value", "initial_parameters",
+                                                         "parameters"), lambda u: u))
 
     def table(self, model: str, coupling: str) -> str:
         """The text ``gearjax optimise`` prints: every step, the change and the re-simulation."""

@@ -29,6 +29,7 @@ from . import _backlash as backlash
 from . import _harmonic as harmonic
 from ._continuation import at_fixed, scaled_newton_step, trace
 from ._dynamics import reduce
+from ._files import dataset
 from ._simulate import Settings, plan
 from ._steady import at_speed
 from ._units import rad_per_s_to_rpm, rpm_to_rad_per_s
@@ -146,6 +147,24 @@ class ResponseCurve:
                 **({} if self.contact_smoothing_m is None else {
                     "contact_smoothing_m": self.contact_smoothing_m,
                     "approach_step_m": self.approach_step_m, "resolved": bool(self.resolved)})}
+
+    def to_xarray(self):
+        """The curve as an ``xarray.Dataset`` over ``point`` (0, 1, … in the curve's order;
+        xarray is an optional dependency), each variable with its ``units``: ``rpm`` is a
+        variable, not the axis, since the curve turns back in speed at its folds; the
+        statistics, ``floquet_max`` and ``stable`` (1 or 0: netCDF stores no booleans);
+        ``folds_rpm`` over ``fold``. ``harmonics`` and, for a mesh with backlash,
+        ``contact_smoothing_m``, ``approach_step_m`` and ``resolved`` (1 or 0) are attributes."""
+        keys = ("rpm", "dte_rms_m", "dte_pp_m", "mesh_force_rms_n", "mesh_force_min_n",
+                "separation_fraction", "back_contact_fraction", "floquet_max")
+        variables = {**{k: getattr(self, k) for k in keys}, "stable": np.asarray(self.stable, np.int8),
+                     "folds_rpm": self.folds_rpm}
+        attrs = {"method": "harmonic", "harmonics": self.harmonics}
+        if self.contact_smoothing_m is not None:
+            attrs |= {"contact_smoothing_m": self.contact_smoothing_m,
+                      "approach_step_m": self.approach_step_m, "resolved": int(self.resolved)}
+        return dataset(variables, lambda k, _: ("fold",) if k == "folds_rpm" else ("point",),
+                       {"point": np.arange(len(self.rpm))}, attrs)
 
     def resolution_warning(self, pair: str = "the pair") -> str | None:
         """What to do when the harmonic engine's time grid does not resolve the kinks of the

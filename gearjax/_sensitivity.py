@@ -37,8 +37,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._files import dataset, parameter_units
 from ._simulate import check_status
 from ._study import Study, study
+from ._units import si_unit
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,29 @@ class Sensitivity:
                 "gradient_per_unit": self.gradient_per_unit, "parameters": self.values,
                 "response": self.response, "reduce": self.reduce, "rpm": self.rpm.tolist(),
                 **({"pair": self.pair} if self.pair is not None else {})}
+
+    def to_xarray(self):
+        """The sensitivities as an ``xarray.Dataset`` over ``parameter`` (xarray is an optional
+        dependency): ``values`` (the parameters', in the unit of each name: the ``unit``
+        coordinate), ``gradient`` (per SI unit) and ``gradient_per_unit`` (per unit of the
+        name), each with its ``units`` where the parameters share one (``_files.parameter_units``);
+        the speeds as the coordinate ``rpm``; ``value`` (the response [SI]), ``response``,
+        ``reduce``, ``unit`` (the response's) and ``pair`` where named are attributes."""
+        from ._optimise import response_unit  # _optimise builds on the studies this module does
+
+        names = list(self.names)
+        response = response_unit(self.response) or "1"
+
+        def per(u):  # the response's unit per the parameter's
+            return response if u in ("1", "") else f"{response}/{u}"
+
+        per_parameter = ("values", "gradient", "gradient_per_unit")
+        ds = dataset({k: [getattr(self, k)[n] for n in names] for k in per_parameter},
+                     lambda k, _: ("parameter",), {"parameter": names, "rpm": self.rpm},
+                     {"value": self.value, "response": self.response, "reduce": self.reduce, "unit": response,
+                      **({"pair": self.pair} if self.pair is not None else {})})
+        return parameter_units(ds, names, {"values": lambda u: u, "gradient": lambda u: per(si_unit(u)),
+                                           "gradient_per_unit": per})
 
     def table(self, model: str, coupling: str) -> str:
         """The text ``gearjax sensitivity`` prints: the response, then a row per parameter."""

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._dynamics import reduce
+from ._files import dataset
 from ._grid import _group_plan, axes
 from ._harmonic import UNSTABLE, floquet_max
 from ._overrides import apply_overrides
@@ -31,7 +32,7 @@ from ._progress import Progress
 from ._simulate import Plan, Settings, check_dynamics_memory
 from ._steady import at_speed
 from ._study import check_speeds
-from ._units import rpm_to_rad_per_s
+from ._units import rpm_to_rad_per_s, unit
 from ._validation import ModelError
 
 
@@ -79,6 +80,20 @@ class StabilityResult:
             out["param"] = self.param
             out["param_values"] = np.asarray(self.values, float).tolist()
         return out
+
+    def to_xarray(self):
+        """``floquet_max`` and ``stable`` (1 or 0: netCDF stores no booleans) as an
+        ``xarray.Dataset`` over ``rpm``, and first over ``param`` (its values in the unit of its
+        name) with a parameter axis (xarray is an optional dependency), each with its
+        ``units``; ``limit`` (|μ|max of a stable point, at most), ``harmonics`` and ``modes``
+        (per plan) are attributes, and ``param`` the parameter's name."""
+        axes = ("rpm",) if self.param is None else (self.param, "rpm")
+        coords = {"rpm": self.rpm} if self.param is None else {self.param: self.values, "rpm": self.rpm}
+        attrs = {"limit": 1 + UNSTABLE, "harmonics": list(self.harmonics), "modes": list(self.modes),
+                 **({} if self.param is None else {"param": self.param})}
+        return dataset({"floquet_max": self.floquet_max, "stable": self.stable.astype(np.int8)},
+                       lambda k, _: axes, coords, attrs,
+                       units={} if self.param is None else {self.param: unit(self.param)})
 
     def table(self, model: str) -> str:
         """The text ``gearjax stability`` prints: a row per point, |μ|max and its verdict."""
