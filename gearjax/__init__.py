@@ -75,10 +75,14 @@ from ._sweep import sweep as sweep
 from ._validation import IntegrationError as IntegrationError
 from ._validation import ModelError as ModelError  # noqa: E402
 
+FIGURES = ("campbell_figure", "frf_figure", "grid_figure", "mode_shape_figure", "response_curve_figure",
+           "response_figure", "ste_figure", "sweep_figure", "unbalance_figure")
+"""The figure functions (``gearjax._plot``), imported on first use."""
+
 
 def __getattr__(name):
     # Figures import matplotlib, which most uses (and the CLI without --plot) do not need.
-    if name in ("campbell_figure", "mode_shape_figure", "response_figure", "sweep_figure"):
+    if name in FIGURES:
         from . import _plot
 
         return getattr(_plot, name)

@@ -362,3 +362,16 @@ def test_gallery_entries_are_valid_commands_and_the_page_is_current(tmp_path):
         assert getattr(args, flag[2:]) == tmp_path / f"{name}.png"
         assert (module.FOLDER / f"{name}.png").is_file(), f"python3 docs/gallery.py {name} draws it"
     assert module.PAGE.read_text(encoding="utf-8") == module.page(module.ENTRIES)
+
+
+def test_every_figure_is_public():
+    """Each figure function of gearjax._plot is reachable as gearjax.NAME (imported lazily)."""
+    import inspect
+
+    import gearjax
+    from gearjax import _plot
+
+    drawn = {name for name, f in inspect.getmembers(_plot, inspect.isfunction)
+             if f.__module__ == _plot.__name__ and name.endswith("_figure") and name != "new_figure"}
+    assert drawn == set(gearjax.FIGURES)
+    assert all(getattr(gearjax, name) is getattr(_plot, name) for name in drawn)
