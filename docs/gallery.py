@@ -28,7 +28,8 @@ ENTRIES: list[tuple[str, str, list[str]]] = [
     ("campbell", "Campbell diagram with and without the mesh",
      ["campbell", "kahraman1992", "--rpm", "0:20000:11", "--modes", "8", "--no-mesh", "--plot", "{png}"]),
     ("simulate", "One steady-state run: histories, zoomed mesh periods, the DTE spectrum",
-     ["simulate", "yu2017", "--rpm", "600", "--plot", "{png}"]),
+     ["simulate", "yu2017", "--rpm", "600", "--set", "pair.profile_error_um=6", "--output",
+      "{scratch}/rig.csv", "--plot", "{png}"]),
     ("sweep", "A sweep over speed with both couplings: DTE, gear centres and Γ in %",
      ["sweep", "yu2017", "--rpm", "300:900:4", "--coupling", "both", "--plot", "{png}"]),
     ("grid-1d", "A parameter grid over speed: one line per parameter value",
@@ -48,6 +49,20 @@ ENTRIES: list[tuple[str, str, list[str]]] = [
       "--set", "pair.backlash_um=20", "--set", "pair.profile_error_um=3", "--set",
       "gear.driving.eccentricity_um=0", "--set", "system.torque_nm=20", "--set", "damping.ratio=0.005",
       "--set", "damping.mesh_ratio=0.01", "--plot", "{png}"]),
+    ("ste", "Static transmission error and mesh stiffness over one mesh cycle, with their harmonics",
+     ["ste", "yu2017", "--plot", "{png}"]),
+    ("frf", "Frequency response at the mesh: DTE per unit transmission error, natural frequencies marked",
+     ["frf", "yu2017", "--plot", "{png}"]),
+    ("unbalance", "The 1× unbalance response of each gear over speed",
+     ["unbalance", "yu2017", "--rpm", "500:20000:40", "--plot", "{png}"]),
+    ("mode-shapes", "Mode shapes along each shaft: lateral, axial and torsional modal displacement",
+     ["modal", "yu2017", "--modes", "6", "--shapes", "{png}"]),
+    ("optimise", "A design optimisation: the objective per step, the response before and after",
+     ["optimise", "yu2017", "--rpm", "400:500:2", "--params", "pair.helix_angle_deg", "--bounds",
+      "pair.helix_angle_deg=15:30", "--steps", "8", "--plot", "{png}"]),
+    ("fit", "An identification: the profile error fitted to the DTE of the run above (made with 6 µm)",
+     ["fit", "yu2017", "--data", "{scratch}/rig.csv", "--rpm", "600", "--params", "pair.profile_error_um",
+      "--starts", "1", "--steps", "20", "--plot", "{png}"]),
     # ---- more figures: one line each, (name, title, [gearjax arguments with --plot {png}]) ----
 ]
 
@@ -71,7 +86,8 @@ def page(entries) -> str:
         "```", "python3 docs/gallery.py", "```", "",
         fill("or only some figures with `python3 docs/gallery.py NAME ...` (the page is rewritten in "
              "full). A new figure is one more line of `ENTRIES` in `docs/gallery.py`: its name, "
-             "title and gearjax arguments, `{png}` where its `--plot` file goes."), ""]
+             "title and gearjax arguments, `{png}` where its `--plot` (or `--shapes`) file goes; entries run "
+             "in order, so that a later one may read an earlier one's `{scratch}` output."), ""]
     for name, title, argv in entries:
         lines += [f"## {title}", "", "```", shown(argv).replace("NAME", name), "```", "",
                   f"![{title}](gallery/{name}.png)", ""]
