@@ -250,6 +250,7 @@ def check_memory(system, copies: float, what: str = "the analysis"):
     )
 
 
+@eqx.filter_jit  # one compiled program, kept by the compilation cache, not hundreds of eager ops
 def assemble(system, shear: bool = True) -> Matrices:
     """Assemble M, K (without mesh), G at the system speed, and the mesh vectors.
 

@@ -17,11 +17,11 @@ the thresholds below. A folder that cannot be created or written costs one line 
 no cache, never a failed import.
 
 The options (jax 0.10): `jax_compilation_cache_dir` the folder;
-`jax_persistent_cache_min_compile_time_secs` 0.5 (JAX's default 1 s) so that every program that
-costs a noticeable wait is kept, while the many small eager ops (milliseconds each, loading one
-from disk costs about as much) are not; `jax_persistent_cache_min_entry_size_bytes` -1, no size
-floor and no backend override of it, since the compile time already selects what is worth
-keeping. A threshold the user set through its JAX environment variable
+`jax_persistent_cache_min_compile_time_secs` 0 (JAX's default 1 s): every program is kept,
+the small ones too, since a command compiles dozens of them at 10-30 ms each on a CPU and
+loading one costs a fraction of that (`gearjax modal` ran its second time in half the wall
+time with them kept, docs/benchmarks.md); `jax_persistent_cache_min_entry_size_bytes` -1, no
+size floor and no backend override of it. A threshold the user set through its JAX environment variable
 (JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS, ...) is left as set. The CPU backend needs nothing
 more: JAX serialises CPU executables and lists "cpu" among the cache's platforms;
 `jax_persistent_cache_enable_xla_caches` concerns the GPU autotuning cache only. Programs with
@@ -56,7 +56,7 @@ OFF = frozenset({"", "0", "off", "no", "false", "none"})
 
 # Applied with the folder, each unless its JAX environment variable (the upper-cased name) is set.
 THRESHOLDS = {
-    "jax_persistent_cache_min_compile_time_secs": 0.5,
+    "jax_persistent_cache_min_compile_time_secs": 0.0,
     "jax_persistent_cache_min_entry_size_bytes": -1,
 }
 

@@ -453,14 +453,14 @@ def _parser() -> _Parser:
                    help="plot the DTE RMS over speed, unstable points dashed, the folds marked")
 
     p = model_command("sensitivity", "gradient of a steady-state response with respect to parameters "
-                      "(reverse-mode autodiff through the time integration)")
+                      "(reverse-mode autodiff through the steady-state solve)")
     p.add_argument("--rpm", type=_speed_band, required=True, metavar="R|START:STOP:COUNT",
                    help="input-shaft speed [rpm], or a band of COUNT speeds")
     _design_options(p, "parameter names")
     _response_options(p)
 
     p = model_command("optimise", "minimise a steady-state response over a speed band by changing "
-                      "parameters within bounds (adam on gradients through the time integration)")
+                      "parameters within bounds (adam on gradients through the steady-state solve)")
     p.add_argument("--rpm", type=_speed_band, required=True, metavar="START:STOP:COUNT",
                    help="input-shaft speeds [rpm] > 0, COUNT of them evenly spaced (or one speed R)")
     _design_options(p, "the design parameters", bounds=True)
@@ -475,7 +475,7 @@ def _parser() -> _Parser:
                    help="plot the objective per step and the response over speed before and after")
 
     p = model_command("fit", "identify parameters (profile error, k0, damping, eccentricity, ...) "
-                      "from a measured DTE by least squares through the time integration")
+                      "from a measured DTE by least squares through the steady-state solve")
     p.add_argument("--data", type=Path, required=True, metavar="FILE.csv",
                    help="measured DTE: time_s,dte_m (a history at --rpm) or rpm,dte_rms_m | "
                         "rpm,dte_pp_m (per speed); README: Identification from measured DTE")

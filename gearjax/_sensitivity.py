@@ -1,7 +1,9 @@
 """Design sensitivities: exact d(response)/d(parameter) of the steady-state dynamics by
-reverse-mode autodiff through the time integration.
+reverse-mode autodiff through the steady-state solve: implicit, through the harmonic
+balance's solution R(Q) = 0 (the default engine, docs/theory.md §13.5), or through the time
+integration.
 
-**The adjoint.** ``jax.grad`` differentiates the discretised solve: the gradient is exact
+**The time engine's adjoint.** ``jax.grad`` differentiates the discretised solve: the gradient is exact
 for the computed response, which is what finite differences of ``gearjax simulate`` see.
 The default, ``Settings(adjoint="stored")``, is a discrete adjoint over the solve's
 accepted steps (``gearjax._integrate``); it gives diffrax's ``RecursiveCheckpointAdjoint``

@@ -95,9 +95,8 @@ def run_python(code: str, **env: str) -> dict:
 
 def test_second_process_loads_the_first_ones_programs(tmp_path):
     folder = tmp_path / "jax"
-    # The tiny function compiles in milliseconds: the JAX variable lowers the threshold, which
-    # also checks that gearjax keeps a threshold the user set.
-    env = {_cache.ENV: str(folder), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    # The tiny function compiles in milliseconds, and gearjax keeps every program.
+    env = {_cache.ENV: str(folder)}
     first = run_python(PROBE, **env)
     assert first["dir"] == str(folder) and first["min_compile_time"] == 0
     assert first["min_entry_size"] == -1
@@ -105,6 +104,9 @@ def test_second_process_loads_the_first_ones_programs(tmp_path):
     assert len(list(folder.glob("*-cache"))) >= first["writes"]
     second = run_python(PROBE, **env)
     assert second["hits"] == first["writes"] and second["writes"] == 0
+    # A threshold the user set through JAX's variable stays: then the tiny function is not kept.
+    own = run_python(PROBE, **env, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="30")
+    assert own["min_compile_time"] == 30 and own["writes"] == 0
 
 
 def test_off_and_the_users_own_cache_are_respected(tmp_path):
