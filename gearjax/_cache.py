@@ -52,6 +52,8 @@ from pathlib import Path
 import jax
 
 ENV = "GEARJAX_CACHE"
+FOLDER: Path | None = None
+"""The cache folder ``enable`` set, None when gearjax set none (``_traced`` keeps its programs there)."""
 OFF = frozenset({"", "0", "off", "no", "false", "none"})
 
 # Applied with the folder, each unless its JAX environment variable (the upper-cased name) is set.
@@ -115,8 +117,10 @@ def enable(environ: Mapping[str, str] = os.environ) -> Path | None:
     path = cache_dir(environ, sys.platform)
     if path is None or not usable(path):
         return None
+    global FOLDER
     jax.config.update("jax_compilation_cache_dir", str(path))
     for name, value in THRESHOLDS.items():
         if name.upper() not in environ:
             jax.config.update(name, value)
+    FOLDER = path
     return path

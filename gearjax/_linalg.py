@@ -32,6 +32,11 @@ def one_at_a_time():
         _ONE_AT_A_TIME.reset(token)
 
 
+def looping() -> bool:
+    """Whether functions traced now loop their LAPACK calls (inside ``one_at_a_time``)."""
+    return _ONE_AT_A_TIME.get()
+
+
 def _looped(f):
     """``f``, which a vmap runs as a loop of single calls."""
     looped = jax.custom_batching.custom_vmap(f)

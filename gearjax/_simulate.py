@@ -30,6 +30,7 @@ import numpy as np
 
 from . import _backlash as backlash
 from . import _harmonic as harmonic
+from . import _traced as traced
 from ._assembly import check_memory, dense_memory, pair_state
 from ._dynamics import (
     COUPLINGS,
@@ -543,7 +544,7 @@ def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> tup
     return float(decay), float(np.max(omega))
 
 
-_solve_jit = jax.jit(solve, static_argnums=(1, 2))
+_solve_jit = traced.jit(solve, static_argnums=(1, 2))
 
 
 def check_status(status, what: str):

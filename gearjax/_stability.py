@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _traced as traced
 from ._dynamics import reduce
 from ._files import dataset
 from ._grid import _group_plan, axes
@@ -47,7 +48,7 @@ def _multipliers(system, names, values, speeds, run: Plan):
     return jax.vmap(one)(values, speeds)
 
 
-_multipliers_jit = jax.jit(_multipliers, static_argnums=(1, 4))
+_multipliers_jit = traced.jit(_multipliers, static_argnums=(1, 4))
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _harmonic as harmonic
+from . import _traced as traced
 from ._dynamics import reduce
 from ._files import dataset, write_csv
 from ._progress import Progress
@@ -94,7 +95,7 @@ def _batched(system, speeds, settings, run):
     return jax.vmap(functools.partial(steady_state, system, settings, run))(speeds)
 
 
-_batched_jit = jax.jit(_batched, static_argnums=(2, 3))
+_batched_jit = traced.jit(_batched, static_argnums=(2, 3))
 
 
 def stack(systems):
