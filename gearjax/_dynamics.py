@@ -32,6 +32,7 @@ from jaxtyping import Array, Float
 
 from . import _backlash as backlash
 from . import _linalg as linalg
+from . import _traced as traced
 from ._assembly import (
     assemble,
     bearing_skew,
@@ -135,7 +136,7 @@ def _mesh_damper(system, pair, mean_kg):
     return 2 * system.damping.mesh_ratio * jnp.sqrt(mean_kg * me)
 
 
-@jax.jit
+@traced.jit
 def _survey(system, motions):
     # jit: op-by-op assembly and eigh cost several times one compiled call per process
     mats = assemble(system)
@@ -280,7 +281,7 @@ def _load_rows(r):
     return jnp.concatenate([r.mesh_modal, r.gear_rows.reshape(-1, r.frequencies.shape[0])])
 
 
-@functools.partial(jax.jit, static_argnums=(1, 2, 3))
+@functools.partial(traced.jit, static_argnums=(1, 2, 3))
 def _modal_damping(system, n_rigid: int, n_keep: int, bearing_ritz: bool):
     r = reduce(system, n_rigid, n_keep, bearing_ritz)
     power = _load_rows(r) ** 2

@@ -97,7 +97,7 @@ def _exported(path: Path, flat, avals):
         return None
     try:
         _write(path, zlib.compress(exported.serialize(), 1))
-    except OSError:  # a full or read-only cache: this process still runs the export
+    except Exception:  # noqa: BLE001  a full cache, an unserialisable output: still run it
         pass
     return exported
 
