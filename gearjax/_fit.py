@@ -312,7 +312,7 @@ class FitResult:
 
     def figure(self, title: str | None = None):
         """Measured vs fitted DTE (and the residual), a matplotlib Figure."""
-        from ._plot import finish, new_figure
+        from ._plot import finish, legend_outside, new_figure
 
         data = self.measurement
         fig = new_figure(10.0, 6.5)
@@ -326,7 +326,7 @@ class FitResult:
         top.plot(x, fitted, "-", lw=1.2, color="tab:red", label="fitted")
         label = {"dte": "DTE about its mean", "dte_rms": "DTE RMS", "dte_pp": "DTE peak-to-peak"}[data.kind]
         top.set(ylabel=f"{label} [µm]", title="measured vs fitted")
-        top.legend(fontsize="small")
+        legend_outside(top)
         bottom.plot(x, measured - fitted, ".", ms=3, color="tab:blue")
         bottom.set(xlabel="time [ms]" if history else "input speed [rpm]", ylabel="residual [µm]")
         text = ", ".join(f"{n} = {v:.4g} ± {s:.2g} {unit(n)}"

@@ -152,7 +152,7 @@ class OptimisationResult:
     def figure(self, title: str | None = None):
         """The objective per step, and the response over speed before and after
         (from the re-simulation). Returns a matplotlib ``Figure``."""
-        from ._plot import finish, new_figure
+        from ._plot import finish, legend_outside, new_figure
 
         scale, unit = display_scale(self.unit)
         panels = 2 if self.before is not None else 1
@@ -164,14 +164,14 @@ class OptimisationResult:
         label = f"{self.reduce} {self.response}" + (f" [{unit}]" if unit else "")
         axes[0].set(xlabel="optimisation step", ylabel=label, title="objective")
         axes[0].xaxis.get_major_locator().set_params(integer=True)
-        axes[0].legend(fontsize="small")
+        legend_outside(axes[0])
         if self.before is not None:
             for result, name in ((self.before, "initial design"), (self.after, "optimised design")):
                 axes[1].plot(self.rpm, scale * per_speed(result, self.response, self._index()),
                              marker=".", label=name)
             axes[1].set(xlabel="input speed [rpm]", title="re-simulated (gearjax.sweep)",
                         ylabel=self.response + (f" [{unit}]" if unit else ""))
-            axes[1].legend(fontsize="small")
+            legend_outside(axes[1])
         return finish(fig, axes, title)
 
 

@@ -567,7 +567,7 @@ def frf_figure(result, title: str | None = None) -> Figure:
         phase.axvline(f, **NATURAL_STYLE)
     amplitude.set(ylabel="DTE per unit error [m/m]",
                   title=f"pair '{result.pair}' at {result.rpm:g} rpm, mesh at its mean stiffness")
-    amplitude.legend(loc="best", fontsize="small", framealpha=0.9)
+    legend_outside(amplitude)
     phase.set(xlabel="frequency [Hz]", ylabel="phase [deg]", ylim=(-180.0, 180.0),
               yticks=np.arange(-180, 181, 90))
     phase.set_xlim(float(hz[0]), float(hz[-1]) if hz[-1] > hz[0] else float(hz[0]) + 1.0)
@@ -599,5 +599,5 @@ def unbalance_figure(result, title: str | None = None) -> Figure:
     dte.set(xlabel="input-shaft speed [rpm]", ylabel="DTE 1x amplitude [µm]", yscale="log",
             title="dynamic transmission error")
     for ax in (centre, dte):
-        ax.legend(loc="best", fontsize="small", framealpha=0.9)
+        legend_outside(ax)
     return finish(fig, (centre, dte), title)

@@ -118,7 +118,7 @@ class StabilityResult:
     def figure(self, title: str | None = None):
         """|μ|max over speed with the |μ| = 1 line and the unstable speeds shaded; with a
         parameter axis a map over (speed, parameter) with the |μ| = 1 contour. A Figure."""
-        from ._plot import finish, new_figure
+        from ._plot import finish, legend_outside, new_figure
 
         fig = new_figure(7.0, 4.8)
         ax = fig.subplots()
@@ -132,7 +132,7 @@ class StabilityResult:
                 ax.fill_between(rpm, 0, 1, where=~stable, step="mid", color="tab:red", alpha=0.2,
                                 transform=ax.get_xaxis_transform(), label="unstable")
             ax.set(xlabel="input speed [rpm]", ylabel="largest Floquet multiplier $|\\mu|_{max}$")
-            ax.legend(fontsize="small")
+            legend_outside(ax)
             where = f" ({self.param} = {self.values[0]:g})" if self.param is not None else ""
             ax.set_title(f"parametric stability of the mesh{where}")
             return finish(fig, (ax,), title)

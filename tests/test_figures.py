@@ -375,3 +375,38 @@ def test_every_figure_is_public():
              if f.__module__ == _plot.__name__ and name.endswith("_figure") and name != "new_figure"}
     assert drawn == set(gearjax.FIGURES)
     assert all(getattr(gearjax, name) is getattr(_plot, name) for name in drawn)
+
+
+def test_analysis_figures_keep_their_legends_off_the_data():
+    """The FRF, unbalance, stability, fit and optimisation figures, on stand-in results."""
+    from gearjax._fit import FitResult, Measurement
+    from gearjax._frf import FrequencyResponse, UnbalanceResponse
+    from gearjax._optimise import OptimisationResult
+    from gearjax._stability import StabilityResult
+
+    hz = np.linspace(0.0, 2000.0, 201)
+    h = 1.0 / (1.0 - (hz / 640.0) ** 2 + 0.04j * hz / 640.0)
+    frf = FrequencyResponse(rpm=420.0, pair="mesh", frequency_hz=hz, dte_per_error=h,
+                            mesh_force_per_error_n_per_m=2e8 * (1 - h), dte_per_force_m_per_n=h / 2e8,
+                            mean_mesh_stiffness_n_per_m=2e8, natural_frequencies_hz=np.array([640.0]),
+                            retained_modes=12, cutoff_hz=2000.0)
+    rpm = np.linspace(500.0, 5000.0, 10)
+    amplitude = 1e-9 * np.stack([rpm, 2 * rpm], axis=1)
+    unbalance = UnbalanceResponse(rpm=rpm, gears=("pinion", "wheel"), pairs=("mesh", "mesh"),
+                                  eccentricity_m=np.array([1e-6, 1e-6]), assumed=True,
+                                  frequency_hz=np.stack([rpm / 60, rpm / 120], axis=1),
+                                  force_n=amplitude * 1e3, loa_amplitude_m=amplitude,
+                                  oloa_amplitude_m=amplitude / 2, dte_amplitude_m=amplitude / 3)
+    stability = StabilityResult(rpm=rpm, floquet_max=np.linspace(0.9, 1.1, 10), harmonics=(9,), modes=(6,))
+    t = np.linspace(0.0, 1e-2, 50)
+    data = Measurement("dte", t, 1e-6 * np.sin(t * 6e3), source="measured.csv")
+    fit = FitResult(names=("pair.profile_error_um",), estimates=np.array([7.0]), uncertainty=np.array([0.1]),
+                    covariance=np.array([[0.01]]), loss=0.1, starts=[], measurement=data,
+                    fitted=0.9 * data.values, rpm=np.array([420.0]))
+    width = "pair.face_width_mm"
+    history = [{"step": k, "objective": 1e-6 / (k + 1), "parameters": {width: 20.0 - k}} for k in range(4)]
+    optimised = OptimisationResult(response="dte_rms", reduce="mean", rpm=rpm[:2], names=(width,),
+                                   initial=1e-6, final=2.5e-7, initial_parameters={width: 20.0},
+                                   parameters={width: 17.0}, history=history, best_step=3)
+    for result, legends in ((frf, 1), (unbalance, 2), (stability, 1), (fit, 1), (optimised, 1)):
+        assert legends_outside(result.figure()) == legends, type(result).__name__
