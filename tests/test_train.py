@@ -125,7 +125,8 @@ BEFORE = {
 def test_one_pair_results_are_unchanged():
     yu = gj.load_model("yu2017")
     f = np.asarray(gj.natural_frequencies(yu))
-    np.testing.assert_allclose(f[[1, 2, 3, 4, 7, 11]], BEFORE["yu2017_modal"], rtol=1e-12)
+    # to the rounding of the assembly's compiled program, which fuses its sums otherwise than op by op
+    np.testing.assert_allclose(f[[1, 2, 3, 4, 7, 11]], BEFORE["yu2017_modal"], rtol=1e-11)
     summary = gj.simulate(yu, rpm=1200).summary()
     for key, value in BEFORE["harmonic"].items():
         np.testing.assert_allclose(summary[key], value, rtol=1e-12, err_msg=key)
@@ -238,7 +239,7 @@ def test_a_stiff_intermediate_stage_reflects_its_inertia():
     j2 = ip[1] + ip[2] + js[1] + (ip[3] + js[2]) * (rb[1][0] / rb[1][1]) ** 2
     expected = math.sqrt(k1 * (rb[0][0] ** 2 / j1 + rb[0][1] ** 2 / j2)) / (2 * math.pi)
     f = np.asarray(gj.natural_frequencies(train))
-    assert f[0] == 0.0 and f[2] > 10 * expected  # the train's rotation, then this mode alone
+    assert f[0] < 1e-6 and f[2] > 10 * expected  # the train's rotation (≈ 0 Hz), then this mode alone
     np.testing.assert_allclose(f[1], expected, rtol=1e-3)  # measured 1.4e-4
 
 
