@@ -1025,13 +1025,14 @@ def _sensitivity(args) -> None:
     print(result.table(args.model, args.coupling))
 
 
-def _figure_and_json(args, result) -> bool:
-    """Write ``--plot`` and print ``--json`` of a fit or optimisation; True if JSON was printed."""
+def _figure_and_json(args, result, **extra) -> bool:
+    """Write ``--plot`` and print ``--json`` (the model, ``result.to_json()``, ``extra`` and
+    the plot written) of a result with ``figure`` and ``to_json``; True if JSON was printed."""
     if args.plot is not None:
         _write_figure(args, result.figure(title=args.model))
     if args.json:
         written = {"plot": str(args.plot)} if args.plot in args.written else {}
-        _emit({"model": args.model, **result.to_json(), "method": args.method, **written})
+        _emit({"model": args.model, **result.to_json(), **extra, **written})
     return args.json
 
 
@@ -1051,7 +1052,7 @@ def _optimise(args) -> None:
                       reduce=args.reduce, steps=args.steps, learning_rate=args.learning_rate,
                       tol=args.tol, coupling=args.coupling, rtol=args.rtol, atol=args.rtol * 1e-6,
                       **_settings(args))
-    if _figure_and_json(args, result):
+    if _figure_and_json(args, result, method=args.method):
         return
     print(result.table(args.model, args.coupling))
 
@@ -1067,7 +1068,7 @@ def _fit(args) -> None:
     result = fit(system, data, args.params, rpm=args.rpm, bounds=bounds, starts=args.starts,
                  steps=args.steps, coupling=args.coupling, rtol=args.rtol, atol=args.rtol * 1e-6,
                  **pair, **_settings(args))
-    if _figure_and_json(args, result):
+    if _figure_and_json(args, result, method=args.method):
         return
     print(result.table(args.model, args.coupling, args.data))
 
@@ -1092,13 +1093,8 @@ def _stability(args) -> None:
     param = None if args.param is None else (args.param[0], np.linspace(*args.param[1]))
     result = stability(_load(args), np.linspace(start, stop, count), param=param,
                        harmonics=args.harmonics, cutoff_hz=args.cutoff_hz, chunk=args.chunk)
-    if args.plot is not None:
-        _write_figure(args, result.figure(title=args.model))
-    if args.json:
-        written = {"plot": str(args.plot)} if args.plot in args.written else {}
-        _emit({"model": args.model, **result.to_json(), **written})
-        return
-    print(result.table(args.model))
+    if not _figure_and_json(args, result):
+        print(result.table(args.model))
 
 
 def _thinned(count: int, rows: int = TABLE_ROWS) -> list[int]:
@@ -1184,13 +1180,8 @@ def _ste(args) -> None:
                                        harmonics=args.harmonics)
     if args.output is not None:
         _write_csv(args, result.csv_columns())
-    if args.plot is not None:
-        _write_figure(args, result.figure(title=args.model))
-    if args.json:
-        written = {"plot": str(args.plot)} if args.plot in args.written else {}
-        _emit({"model": args.model, **result.to_json(), **written})
-        return
-    print(result.table(args.model))
+    if not _figure_and_json(args, result):
+        print(result.table(args.model))
 
 
 def _frf(args) -> None:
@@ -1222,14 +1213,9 @@ def _analysis_outputs(args, result) -> None:
     ``to_json`` and ``table``."""
     if args.output is not None:
         _write_csv(args, result.csv_columns())
-    if args.plot is not None:
-        _write_figure(args, result.figure(title=args.model))
-    if args.json:
-        written = {"plot": str(args.plot)} if args.plot in args.written else {}
-        _emit({"model": args.model, **result.to_json(), **written})
-        return
-    print(f"model: {args.model}")
-    print(result.table())
+    if not _figure_and_json(args, result):
+        print(f"model: {args.model}")
+        print(result.table())
 
 
 _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,

@@ -490,6 +490,14 @@ def _branch_lines(ax, curve, values, labels: bool = True) -> None:
         ax.plot(rpm[lo:end], values[lo:end], label=label, **(STABLE_STYLE if kind else UNSTABLE_STYLE))
 
 
+def _vertical_lines(axes, xs, label: str, style: dict) -> None:
+    """A vertical line at each of ``xs`` on every one of ``axes`` (stacked panels sharing x),
+    one legend entry ``label`` on the first."""
+    for k, x in enumerate(np.asarray(xs, float)):
+        for ax in axes:
+            ax.axvline(x, label=label if k == 0 and ax is axes[0] else None, **style)
+
+
 def response_curve_figure(curve, title: str | None = None) -> Figure:
     """A response curve (``ResponseCurve``, docs/theory.md §15.5): the DTE RMS [µm] over the
     input speed, stable points solid and unstable ones dashed in another colour, a dotted
@@ -505,9 +513,7 @@ def response_curve_figure(curve, title: str | None = None) -> Figure:
         bottom.plot(np.asarray(curve.rpm, float), back, color="tab:green", lw=1.0,
                     label="back-flank contact")
         legend_outside(bottom)
-    for k, fold in enumerate(np.asarray(curve.folds_rpm, float)):
-        top.axvline(fold, label="fold (jump)" if k == 0 else None, **FOLD_STYLE)
-        bottom.axvline(fold, **FOLD_STYLE)
+    _vertical_lines((top, bottom), curve.folds_rpm, "fold (jump)", FOLD_STYLE)
     top.set(ylabel="DTE RMS [µm]",
             title=f"response curve, harmonic balance ({curve.harmonics} mesh harmonics)")
     legend_outside(top)
@@ -562,9 +568,7 @@ def frf_figure(result, title: str | None = None) -> Figure:
     amplitude.semilogy(hz, result.dte_per_error_amplitude_m_per_m, color="tab:blue",
                        label="|DTE / e|")
     phase.plot(hz, result.dte_per_error_phase_deg, color="tab:blue")
-    for k, f in enumerate(np.asarray(result.natural_frequencies_hz, float)):
-        amplitude.axvline(f, label="natural frequencies" if k == 0 else None, **NATURAL_STYLE)
-        phase.axvline(f, **NATURAL_STYLE)
+    _vertical_lines((amplitude, phase), result.natural_frequencies_hz, "natural frequencies", NATURAL_STYLE)
     amplitude.set(ylabel="DTE per unit error [m/m]",
                   title=f"pair '{result.pair}' at {result.rpm:g} rpm, mesh at its mean stiffness")
     legend_outside(amplitude)

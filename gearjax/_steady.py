@@ -58,7 +58,6 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
             "mesh_force_max_n": stats["pair_mesh_force_max_n"][0]}
 
 
-
 HARMONIC = ("harmonics", "residual", "floquet_max", "tail_energy", "fold_margin")
 """The harmonic engine's measures; ``fold_margin`` a mesh with backlash's only."""
 

@@ -62,12 +62,16 @@ def folder() -> Path | None:
     return None if _cache.FOLDER is None else _cache.FOLDER / "traced"
 
 
+def options() -> tuple:
+    """The JAX options a trace reads, and ``_linalg``'s looping."""
+    return (jax.config.jax_enable_x64, jax.config.jax_default_matmul_precision,
+            jax.config.jax_numpy_dtype_promotion, linalg.looping())
+
+
 def key(fun, static: tuple, tree, shapes: list) -> str:
     """The file name stem of ``fun``'s program for one call signature (module docstring)."""
-    options = (jax.config.jax_enable_x64, jax.config.jax_default_matmul_precision,
-               jax.config.jax_numpy_dtype_promotion, linalg.looping())
     blob = pickle.dumps((fun.__module__, fun.__qualname__, source_digest(), jax.__version__,
-                         jaxlib.__version__, jax.default_backend(), options, static, tree, shapes),
+                         jaxlib.__version__, jax.default_backend(), options(), static, tree, shapes),
                         protocol=5)
     return hashlib.sha256(blob).hexdigest()
 
@@ -105,7 +109,7 @@ def _exported(path: Path, flat, avals):
 def jit(fun, static_argnums: tuple[int, ...] = ()):
     """``jax.jit(fun, static_argnums=...)`` whose traced programs persist (module docstring)."""
     plain = jax.jit(fun, static_argnums=static_argnums)
-    loaded: dict[str, object] = {}
+    loaded: dict[tuple, object] = {}
 
     @functools.wraps(fun)
     def call(*args):
@@ -115,20 +119,28 @@ def jit(fun, static_argnums: tuple[int, ...] = ()):
         if where is None or jax.device_count() != 1 or any(isinstance(x, jax.core.Tracer) for x in leaves):
             return plain(*args)
         static = tuple(args[i] for i in static_argnums)
-        shapes = [(np.shape(x), str(jax.numpy.result_type(x))) for x in leaves]
-        try:
-            name = key(fun, static, tree, shapes)
-        except (pickle.PicklingError, TypeError, AttributeError):
-            return plain(*args)
-        if name not in loaded:
-            def flat(*values):
-                given = iter(jax.tree.unflatten(tree, values))
-                return fun(*(args[i] if i in static_argnums else next(given) for i in range(len(args))))
-
-            avals = [jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in shapes]
-            exported = _exported(where / (name + SUFFIX), flat, avals)
-            loaded[name] = None if exported is None else jax.jit(exported.call)
-        run = loaded[name]
+        shapes = tuple((np.shape(x), str(jax.numpy.result_type(x))) for x in leaves)
+        signature = (where, static, tree, shapes, options())  # hashable, as jax.jit's own key
+        if signature not in loaded:
+            loaded[signature] = _load(fun, args, static_argnums, static, tree, shapes, where)
+        run = loaded[signature]
         return plain(*args) if run is None else run(*leaves)
 
     return call
+
+
+def _load(fun, args, static_argnums, static, tree, shapes, where):
+    """The jitted call of ``fun``'s exported program for one signature, or None where it
+    cannot be kept (an argument that does not pickle) or exported: the plain jit then runs."""
+    try:
+        name = key(fun, static, tree, list(shapes))
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None
+
+    def flat(*values):
+        given = iter(jax.tree.unflatten(tree, values))
+        return fun(*(args[i] if i in static_argnums else next(given) for i in range(len(args))))
+
+    avals = [jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in shapes]
+    exported = _exported(where / (name + SUFFIX), flat, avals)
+    return None if exported is None else jax.jit(exported.call)
