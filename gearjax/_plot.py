@@ -113,9 +113,8 @@ def campbell_figure(result, uncoupled=None, title: str | None = None) -> Figure:
         top = max(axes[0].get_ylim()[1], axes[1].get_ylim()[1])
         axes[0].set_ylim(0.0, top)
         # one legend for both panels: the coupled one may have branches the other lacks
-        entries = {}
+        entries = legend_entries(axes)
         for ax in axes:
-            entries |= dict(zip(*reversed(ax.get_legend_handles_labels())))
             ax.get_legend().remove()
         legend_outside(axes[1], handles=list(entries.values()), labels=list(entries))
     axes[0].set_ylabel("frequency [Hz]")
@@ -175,19 +174,24 @@ def mode_shape_figure(result, modes=None, title: str | None = None) -> Figure:
         ax.set_title(f"mode {k}: {result.frequencies_hz[k - 1]:.2f} Hz\n{result.labels[k - 1]}"
                      + (f", {whirl} whirl" if whirl else ""), fontsize="medium")
         ax.set(xlabel="axial position [mm]", ylabel="normalised displacement [–]", ylim=(-1.1, 1.1))
-    handles, labels = axes[0].get_legend_handles_labels()
-    for ax in axes[1:len(modes)]:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
-    fig.legend(handles, labels, loc="outside right upper", fontsize="small")
+    entries = legend_entries(axes[:len(modes)])
+    fig.legend(list(entries.values()), list(entries), loc="outside right upper", fontsize="small")
     return finish(fig, axes[:len(modes)], title or f"mode shapes at {result.rpm:g} rpm")
 
 
 LEGEND_OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0.0,
                   "fontsize": "small"}
 """Where a legend goes: right of its axes, outside the data area, so that it hides no data."""
+
+
+def legend_entries(axes) -> dict:
+    """{label: handle} of every labelled artist of ``axes``, each label once, in the order
+    first drawn: one legend for several panels."""
+    entries = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    return entries
 
 
 def legend_outside(ax, **options):
