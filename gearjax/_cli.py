@@ -919,16 +919,6 @@ def _grid_param(text: str) -> tuple[str, tuple[float, float, int]]:
     return name.strip(), (start, stop, count)
 
 
-def _grid_statistics(coupling: str, method: str) -> tuple[str, ...]:
-    """The statistics a --param grid of this coupling and method holds (``_grid``'s layout)."""
-    from ._grid import CONTACT, SOLVER, STATISTICS
-
-    own = STATISTICS + CONTACT + (SOLVER if method == "harmonic" else ())
-    if coupling != "both":
-        return own
-    return own + tuple("simplified_" + key for key in own) + ("gamma_loa", "gamma_oloa")
-
-
 def _check_grid_plot(args) -> None:
     """``--plot`` of a grid, checked before anything is computed: ``--plot-key`` one of the
     grid's statistics, and two varying axes at most (``_plot.grid_figure``)."""
@@ -937,7 +927,9 @@ def _check_grid_plot(args) -> None:
             raise ModelError(f"--plot-key {args.plot_key} chooses what --plot FILE.png draws; "
                              "give --plot too")
         return
-    keys = _grid_statistics(args.coupling, args.method)
+    from ._grid import statistic_keys
+
+    keys = statistic_keys(args.coupling, args.method)
     if (args.plot_key or "dte_rms_m") not in keys:
         raise ModelError(f"--plot-key {args.plot_key!r} is not a statistic of this grid "
                          f"(--coupling {args.coupling}, --method {args.method}); valid: {', '.join(keys)}")

@@ -515,6 +515,15 @@ def load_grid(path) -> GridResult:
                       method=str(data["method"]) if "method" in data else "time")
 
 
+def statistic_keys(coupling: str, method: str) -> tuple[str, ...]:
+    """The statistics a grid of this ``coupling`` and ``method`` holds (``_assemble``'s layout,
+    the module docstring's)."""
+    own = STATISTICS + CONTACT + (SOLVER if method == "harmonic" else ())
+    if coupling != "both":
+        return own
+    return own + tuple("simplified_" + key for key in own) + ("gamma_loa", "gamma_oloa")
+
+
 def _assemble(grid, rpm, coupling, flat: dict) -> tuple[dict, np.ndarray]:
     """Flat (design × speed) results → labelled statistics shaped (*axes, n_rpm[, 2])."""
     shape = tuple(len(a.values) for a in grid) + (len(rpm),)
