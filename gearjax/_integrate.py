@@ -34,7 +34,7 @@ import numpy as np
 from ._dynamics import acceleration
 
 SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5}
-ADJOINTS = ("stored", "recursive", "forward")
+"""The classes of the names ``Settings.solver`` takes (``_simulate.SOLVERS``)."""
 STORED = 20_000  # yu2017 at 420 rpm takes 10 400 accepted steps (12 000 with rejections)
 CHUNK = 128  # steps per vmapped batch of parameter cotangents
 

@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 METHODS = ("lbfgs", "adam")
 
@@ -45,6 +44,8 @@ class Minimum:
 def _lbfgs(memory: int):
     """(init, compiled update) of ``optax.scale_by_lbfgs``: the update only combines
     p-vectors, so it compiles in well under a second and never contains the solve."""
+    import optax  # here, not at the top: only fit and optimise need it (~0.2 s of a start)
+
     transform = optax.scale_by_lbfgs(memory_size=memory)
     return transform.init, jax.jit(transform.update)
 
@@ -105,6 +106,8 @@ def _by_lbfgs(evaluate, z, first, *, steps, memory, ftol, noise, floor, halvings
 
 
 def _by_adam(evaluate, z, first, *, steps, learning_rate, tol, on_step):
+    import optax
+
     optimiser = optax.adam(learning_rate)
     z = jnp.asarray(z, float)
     state = optimiser.init(z)

@@ -45,7 +45,6 @@ from ._dynamics import (
 )
 from ._excitation import check_line_count
 from ._files import dataset, write_csv
-from ._integrate import ADJOINTS, SOLVERS, integrate
 from ._mesh import local_frame
 from ._train import hunting_revolutions, mesh_rates
 from ._units import m_to_um, rad_per_s_to_rpm, rpm_to_rad_per_s
@@ -116,6 +115,8 @@ class Settings:
 
 METHODS = ("time", "harmonic")
 MAX_HARMONICS = 400
+SOLVERS = ("tsit5", "kvaerno5")
+ADJOINTS = ("stored", "recursive", "forward")
 
 NON_FINITE = 99  # status of a run whose state became NaN or infinite
 UNCONVERGED = 98  # harmonic balance: the Newton residual stayed above harmonic_tol
@@ -237,6 +238,9 @@ def solve(system, settings: Settings, run: Plan, initial=None):
     """
     if settings.method == "harmonic":
         return _solve_harmonic(system, settings, run)
+    # diffrax is imported here, by the time engine alone: it adds ~0.5 s to every start
+    from ._integrate import integrate
+
     reduced = reduce(system, run.n_rigid, run.n_keep, run.bearing_ritz)
     omega = reduced.frequencies
     start, ts = _time_grid(system, reduced, settings, run)

@@ -125,3 +125,18 @@ print(json.dumps({{"off": off, "kept": kept, "dir": jax.config.jax_compilation_c
     assert out["kept"] is None and out["dir"] == str(theirs)  # the user's folder stays
     assert out["min_compile_time"] == 1.0  # JAX's default: gearjax set nothing
     assert not ours.exists()
+
+
+def test_a_start_imports_only_what_every_command_needs():
+    """A second run's time is mostly its start: the time engine's diffrax and fit's and
+    optimise's optax are imported by those alone (each adds tenths of a second)."""
+    code = ("import json, sys, gearjax, gearjax._cli\n"
+            "print(json.dumps(sorted(m for m in ('diffrax', 'optax', 'lineax', 'optimistix',"
+            " 'matplotlib', 'xarray', 'zarr') if m in sys.modules)))")
+    assert run_python(code) == []
+
+
+def test_the_time_engines_solver_names_are_its_classes():
+    from gearjax import _integrate, _simulate
+
+    assert tuple(_integrate.SOLVERS) == _simulate.SOLVERS
