@@ -8,6 +8,7 @@ the dynamics multiplies the same vectors.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 
@@ -17,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import _traced as traced
 from ._contact import iso6336_mesh_stiffness, k0_from_iso6336
 from ._geometry import pair_geometry
 from ._mesh import averaged_structure_vector
@@ -250,7 +252,6 @@ def check_memory(system, copies: float, what: str = "the analysis"):
     )
 
 
-@eqx.filter_jit  # one compiled program, kept by the compilation cache, not hundreds of eager ops
 def assemble(system, shear: bool = True) -> Matrices:
     """Assemble M, K (without mesh), G at the system speed, and the mesh vectors.
 
@@ -261,6 +262,13 @@ def assemble(system, shear: bool = True) -> Matrices:
     Raises ``ModelError`` before allocating anything when the dense matrices cannot fit
     in memory (``check_memory``).
     """
+    return Matrices(*_assembled(system, shear))
+
+
+# One compiled program, not hundreds of eager ops, and kept with its trace (``_traced``): a
+# second run of any command loads it instead of tracing the assembly again (~1 s on a CPU).
+@functools.partial(traced.jit, static_argnums=(1,))
+def _assembled(system, shear: bool) -> tuple:
     check_memory(system, ASSEMBLY_COPIES, "assembling the matrices")
     q = system.n_dof
     M = jnp.zeros((q, q))
@@ -293,11 +301,5 @@ def assemble(system, shear: bool = True) -> Matrices:
         geometry, rotation, dofs = pair_state(system, pair)
         vectors.append(jnp.zeros(q).at[dofs].set(averaged_structure_vector(pair, geometry, rotation)))
         stiffnesses.append(mean_mesh_stiffness(pair, geometry))
-    return Matrices(
-        mass=M,
-        stiffness=K,
-        gyroscopic=G,
-        bearing_damping=C,
-        mesh_vectors=jnp.stack(vectors) if vectors else jnp.zeros((0, q)),
-        mean_mesh_stiffness=jnp.stack(stiffnesses) if stiffnesses else jnp.zeros((0,)),
-    )
+    return (M, K, G, C, jnp.stack(vectors) if vectors else jnp.zeros((0, q)),
+            jnp.stack(stiffnesses) if stiffnesses else jnp.zeros((0,)))

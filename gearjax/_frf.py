@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _traced as traced
 from ._assembly import assemble, bearing_skew, bearing_xy_dofs, without_skew
 from ._dynamics import check_supports, cross_coupled, mode_count, reduce, undamped_spectrum
 from ._files import dataset
@@ -75,7 +76,7 @@ def dynamic_stiffness(reduced, gyroscopic, omega, speed):
     return stiffness - omega**2 * jnp.eye(n) + 1j * omega * (reduced.damping + speed * gyroscopic)
 
 
-@jax.jit
+@traced.jit
 def harmonic_response(reduced, gyroscopic, omegas, speeds, loads):
     """η̂ of Z(ω, Ω) η̂ = f̂ at each (ω, Ω, f̂) of ``omegas``, ``speeds`` (m,) and ``loads``
     (m, n, k): a dense complex solve per point, vmapped."""
@@ -97,10 +98,10 @@ def _solve(reduced, gyroscopic, omegas, speeds, loads) -> np.ndarray:
     return np.asarray(eta)[:m]
 
 
-_output_rows = jax.jit(output_rows)
+_output_rows = traced.jit(output_rows)
 
 
-@jax.jit
+@traced.jit
 def _whirl_hz(frequencies, gyroscopic):
     """``_modal.gyroscopic_modes``' frequencies [Hz] of η̈ + g η̇ + diag(ω²) η = 0."""
     return gyroscopic_modes(frequencies**2, jnp.eye(frequencies.shape[0]), gyroscopic)[0] / (2 * jnp.pi)
@@ -144,7 +145,7 @@ def _survey(system):
     return survey
 
 
-@jax.jit
+@traced.jit
 def mesh_compliance_shares(system):
     """Per pair and mode, k̄g (V0ᵀφ_k)²/ω_k²: mode k's share of the mesh's static receptance
     H_δ(0) = Σ_k k̄g (V0ᵀφ_k)²/ω_k² (φ mass-normalised, K̄'s symmetric part as in ``reduce``),

@@ -46,6 +46,7 @@ import numpy as np
 from jax.scipy.linalg import solve_triangular
 
 from . import _linalg as linalg
+from . import _traced as traced
 from ._assembly import (
     assemble,
     bearing_skew,
@@ -1033,7 +1034,7 @@ def _campbell_modes(lam, phi, unit_gyroscopic, speeds, window):
     return jax.vmap(one)(speeds)
 
 
-_campbell_jit = jax.jit(_campbell_modes, static_argnums=(4,))
+_campbell_jit = traced.jit(_campbell_modes, static_argnums=(4,))
 
 
 def _branches(system, rpm, mass, freqs, amplitudes, shapes_last, slopes=None, zetas=None):

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _traced as traced
 from ._assembly import assemble, bearing_xy_dofs, pair_state
 from ._dynamics import (
     _static_coefficients,
@@ -86,7 +87,7 @@ def mesh_order_harmonics(signal, count: int):
     return amplitude, np.where(amplitude > NEGLIGIBLE * np.max(np.abs(x)), phase, 0.0)
 
 
-@functools.partial(jax.jit, static_argnums=(2, 3, 4))
+@functools.partial(traced.jit, static_argnums=(2, 3, 4))
 def _curves(system, xi, p: int, n_rigid: int, n_flexible: int):
     # Every flexible mode is kept, so the static solves below are exact; the residual
     # vectors that ``bearing_ritz`` chooses do not arise.

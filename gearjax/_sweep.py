@@ -108,7 +108,7 @@ def _designs(batch, settings, run):
     return jax.vmap(lambda system: steady_state(system, settings, run))(batch)
 
 
-_designs_jit = jax.jit(_designs, static_argnums=(1, 2))
+_designs_jit = traced.jit(_designs, static_argnums=(1, 2))
 
 
 def run_designs(systems, *, coupling: str = "full", **options) -> dict:
@@ -345,7 +345,7 @@ def _continued(system, speed, initial, settings, run):
     return statistics(out), out["final"]
 
 
-_continued_jit = jax.jit(_continued, static_argnums=(3, 4))
+_continued_jit = traced.jit(_continued, static_argnums=(3, 4))
 
 
 def _run_continued(system, speeds, settings, direction, progress):

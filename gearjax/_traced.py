@@ -16,7 +16,8 @@ anything the trace could see differ in their bytes, so a key never names another
 a pickle that is not repeatable (a set of strings) costs only a miss. A hit deserialises the
 program, whose compile then comes from the compilation cache; a miss exports it, writes the
 file atomically (a temporary file renamed over it, so concurrent runs are safe) and runs
-that. The files are zlib-compressed (a harmonic-balance program is 10-20 MB of StableHLO,
+that; a program JAX cannot export leaves an empty ``<key>.plain`` so that later runs do not
+try again. The files are zlib-compressed (a harmonic-balance program is 10-20 MB of StableHLO,
 half that compressed); one that cannot be read back is exported again.
 
 Used only where gearjax's compilation cache is on (not under a user's own JAX cache, nor
@@ -46,6 +47,8 @@ from . import _linalg as linalg
 from ._validation import IntegrationError, ModelError
 
 SUFFIX = ".exported"
+PLAIN = ".plain"
+"""Beside a key that JAX cannot export (a program with host callbacks): the plain jit runs it."""
 
 
 @functools.cache
@@ -88,16 +91,25 @@ def _write(path: Path, data: bytes) -> None:
 
 def _exported(path: Path, flat, avals):
     """The program at ``path``, or ``flat`` exported for ``avals`` and written there; None
-    when JAX cannot export it."""
+    when JAX cannot export it (known from a ``PLAIN`` marker beside it after the first try)."""
     try:
         return export.deserialize(bytearray(zlib.decompress(path.read_bytes())))
     except Exception:  # noqa: BLE001  missing, half written by a killed run, or from another jax
         pass
+    plain = path.with_suffix(PLAIN)
+    if plain.exists():
+        return None
     try:
         exported = export.export(jax.jit(flat))(*avals)
     except (ModelError, IntegrationError):
         raise
     except Exception:  # noqa: BLE001  not exportable: the plain jit runs it
+        # a failed export has traced the whole function: the marker spares the next
+        # process that trace (the time engine's solve: ~3 s of its second run on a CPU)
+        try:
+            _write(plain, b"")
+        except OSError:
+            pass
         return None
     try:
         _write(path, zlib.compress(exported.serialize(), 1))

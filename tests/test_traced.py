@@ -110,3 +110,28 @@ def test_a_sweep_through_the_exported_program_is_the_plain_one(monkeypatch, tmp_
     assert list((tmp_path / "traced").glob("*" + _traced.SUFFIX))
     for k, v in plain.stats.items():
         np.testing.assert_array_equal(exported.stats[k], v, err_msg=k)
+
+
+# A program with a host callback, which jax.export refuses (the time engine's solve has them).
+CALLBACK = """
+import json
+import jax, jax.numpy as jnp, numpy as np
+from gearjax import _traced
+traces = []
+
+def f(x):
+    traces.append(1)
+    return jax.pure_callback(lambda v: np.cos(v), jax.ShapeDtypeStruct(x.shape, x.dtype), x) * 2
+
+y = _traced.jit(f)(jnp.arange(3.0))
+print(json.dumps({"traces": len(traces), "y": [float(v) for v in y]}))
+"""
+
+
+def test_a_program_that_cannot_be_exported_is_tried_once(tmp_path):
+    first = run_python(CALLBACK, tmp_path)
+    assert first["traces"] == 2  # the failed export's trace, then the plain jit's
+    assert not list((tmp_path / "traced").glob("*" + _traced.SUFFIX))
+    assert len(list((tmp_path / "traced").glob("*" + _traced.PLAIN))) == 1
+    second = run_python(CALLBACK, tmp_path)
+    assert second["traces"] == 1 and second["y"] == first["y"] == list(2 * np.cos(np.arange(3.0)))
