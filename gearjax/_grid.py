@@ -49,6 +49,7 @@ import numpy as np
 
 from . import _distributed as distributed
 from . import _linalg as linalg
+from . import _traced as traced
 from ._files import dataset, savez, write_atomic, write_zarr, xarray, zarr
 from ._modelfile import model_to_toml
 from ._overrides import apply_overrides, parameter
@@ -96,9 +97,12 @@ def _batch(system, names, values, speeds, settings, run, couplings):
     return jax.vmap(one)(values, speeds)
 
 
-@functools.partial(jax.jit, static_argnums=(1, 4, 5, 6, 7))
-def _batch_sharded(system, names, values, speeds, settings, run, couplings, devices):
-    """``_batch`` with one chunk on each of ``devices`` (``_distributed.sharded``)."""
+# kept with its trace (``_traced``) on one device: a second run of a grid loads its programs
+@functools.partial(traced.jit, static_argnums=(1, 4, 5, 6, 7))
+def _batch_sharded(system, names, values, speeds, settings, run, couplings, device_ids):
+    """``_batch`` with one chunk on each of the devices ``device_ids`` (``_distributed.sharded``;
+    ids, not devices, so that the static arguments pickle into the traced program's key)."""
+    devices = [next(d for d in jax.devices() if d.id == i) for i in device_ids]
     return distributed.sharded(lambda design, v, w: _batch(design, names, v, w, settings, run, couplings),
                                devices)(system, values, speeds)
 
@@ -107,10 +111,11 @@ def _run_step(args, devices):
     """A step's chunks, one on each device. CPU devices run their LAPACK calls one matrix at a
     time (``_linalg``: a vmapped batch of them can deadlock the thread pool that CPU devices
     share), on one device as on many, so that the grid is the same bit for bit on any count."""
+    ids = tuple(d.id for d in devices)
     if devices[0].platform != "cpu":
-        return _batch_sharded(*args, devices)
+        return _batch_sharded(*args, ids)
     with linalg.one_at_a_time():
-        return _batch_sharded(*args, devices)
+        return _batch_sharded(*args, ids)
 
 
 @dataclass(frozen=True)
