@@ -117,13 +117,37 @@ def static_load(system) -> Float[Array, " q"]:
 
 
 def _rayleigh(system, omega_flexible):
-    """a, b of C = aM + bK from (ω1, ζ1), (ω2, ζ2) (Eq. 23–24, standard form)."""
+    """a, b of C = aM + bK from (ω1, ζ1), (ω2, ζ2) (Eq. 23–24), written as
+    a = 2ω1ω2 (ζ1/(ω1+ω2) − Δζ ω1/(ω2²−ω1²)), b = 2 (ζ1/(ω1+ω2) + Δζ ω2/(ω2²−ω1²)),
+    Δζ = ζ2 − ζ1: the same numbers as Eq. 24's quotients, but exact when ζ1 = ζ2 however close
+    the two modes are (a symmetric rotor's x and y modes coincide; Eq. 24 is then 0/0, and
+    1e-9 rad/s apart it lost four digits). Different ratios at one frequency have no fit
+    (``check_rayleigh_modes``)."""
     i, j = system.damping.modes
     w1, w2 = omega_flexible[i - 1], omega_flexible[j - 1]
     z1, z2 = system.damping.ratios[0], system.damping.ratios[1]
-    a = 2 * w1 * w2 * (z1 * w2 - z2 * w1) / (w2**2 - w1**2)
-    b = 2 * (z2 * w2 - z1 * w1) / (w2**2 - w1**2)
-    return a, b
+    gap = w2**2 - w1**2
+    split = (z2 - z1) / jnp.where(gap == 0, 1.0, gap)
+    return 2 * w1 * w2 * (z1 / (w1 + w2) - split * w1), 2 * (z1 / (w1 + w2) + split * w2)
+
+
+RAYLEIGH_GAP = 1e-9
+"""Two flexible modes closer than this, relative, cannot take two different Rayleigh ratios."""
+
+
+def check_rayleigh_modes(system, flexible_hz) -> None:
+    """``ModelError`` when Rayleigh damping is asked for two different ratios at two modes of
+    one frequency (concrete ``flexible_hz``): a/(2ω) + bω/2 takes one value there."""
+    damping = system.damping
+    if damping.model != "rayleigh":
+        return
+    (i, j), (z1, z2) = damping.modes, np.asarray(damping.ratios, float)
+    f1, f2 = float(flexible_hz[i - 1]), float(flexible_hz[j - 1])
+    if z1 != z2 and abs(f2 - f1) <= RAYLEIGH_GAP * max(abs(f1), abs(f2)):
+        raise ModelError(
+            f"damping.modes = ({i}, {j}) are at one frequency ({f1:.6g} and {f2:.6g} Hz), where "
+            f"Rayleigh damping cannot give two different ratios (damping.ratios = ({z1:g}, "
+            f"{z2:g})); pick modes at distinct frequencies, or give equal ratios")
 
 
 def _mesh_damper(system, pair, mean_kg):
@@ -180,6 +204,7 @@ def mode_count(system, cutoff_hz: float, survey: Spectrum | None = None) -> tupl
     if len(f) < max(system.damping.modes):
         raise ModelError(f"damping.modes = {system.damping.modes}: the system has only {len(f)} "
                          "flexible modes")
+    check_rayleigh_modes(system, f)
     return n_rigid, n_keep
 
 

@@ -189,7 +189,7 @@ def model_damping(system, mats, stiffness, lam, n_rigid: int) -> np.ndarray:
     bearings' Cb plus either Rayleigh a·M + b·K̄ (Eq. 23, a and b of Eq. 24 fitted to the
     flexible ω = √λ of ``stiffness`` K̄, its symmetric part, as the dynamics do) or one mesh
     damper c·V0·V0ᵀ per pair. Projected on the flexible modes it is D − ΦᵀGΦ of §9.7."""
-    from ._dynamics import _mesh_damper, _rayleigh  # _dynamics imports this module
+    from ._dynamics import _mesh_damper, _rayleigh, check_rayleigh_modes  # _dynamics imports this module
     from ._validation import ModelError
 
     c = np.array(mats.bearing_damping, float)
@@ -201,6 +201,7 @@ def model_damping(system, mats, stiffness, lam, n_rigid: int) -> np.ndarray:
     if len(flexible) < max(system.damping.modes):
         raise ModelError(f"damping.modes = {system.damping.modes}: the system has only "
                          f"{len(flexible)} flexible modes; valid range: 1 to {len(flexible)}")
+    check_rayleigh_modes(system, flexible / (2 * np.pi))
     a, b = (float(x) for x in _rayleigh(system, flexible))
     return c + a * np.asarray(mats.mass, float) + b * np.asarray(stiffness, float)
 

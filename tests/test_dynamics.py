@@ -243,3 +243,43 @@ def test_dynamic_factor_matches_frequency_response():
             assert expected > 1.05  # a dynamic force of 9 % of the static one
         assert summary["dynamic_factor"] == pytest.approx(expected, rel=1e-3)
         assert summary["mesh_force_max_n"] == pytest.approx(expected * torque / rb1, rel=1e-3)
+
+
+def _damping_of(modes, ratios):
+    """A stand-in with the one field ``_rayleigh`` and ``check_rayleigh_modes`` read."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(damping=SimpleNamespace(model="rayleigh", modes=modes, ratios=ratios))
+
+
+def test_rayleigh_coefficients_stay_exact_as_the_two_modes_meet():
+    """Eq. 24 against exact rational arithmetic: a/(2ω) + bω/2 = ζ at both modes, also when
+    they are 1e-9 apart (Eq. 24's quotients lost four digits there) or equal, with equal
+    ratios (a = ζω, b = ζ/ω for ω1 = ω2 = ω)."""
+    from fractions import Fraction
+
+    from gearjax._dynamics import _rayleigh
+
+    def exact(w1, w2, z1, z2):
+        w1, w2, z1, z2 = map(Fraction, (w1, w2, z1, z2))
+        return (float(2 * w1 * w2 * (z1 * w2 - z2 * w1) / (w2**2 - w1**2)),
+                float(2 * (z2 * w2 - z1 * w1) / (w2**2 - w1**2)))
+
+    for w1, w2, z1, z2 in ((300.0, 2000.0, 0.02, 0.05), (5300.0, 5300.0 + 1e-6, 0.03, 0.03),
+                           (50.0, 50.0 + 1e-9, 0.01, 0.01)):
+        a, b = _rayleigh(_damping_of((1, 2), (z1, z2)), jnp.asarray([w1, w2]))
+        np.testing.assert_allclose([a, b], exact(w1, w2, z1, z2), rtol=1e-13)
+    a, b = _rayleigh(_damping_of((1, 2), (0.03, 0.03)), jnp.asarray([100.0, 100.0]))
+    np.testing.assert_allclose([a, b], [0.03 * 100.0, 0.03 / 100.0], rtol=1e-15)
+    # the gradient in a ratio is the closed form's: ∂b/∂ζ2 = 2ω2/(ω2² − ω1²)
+    db = jax.grad(lambda z2: _rayleigh(_damping_of((1, 2), (0.02, z2)), jnp.asarray([300.0, 2000.0]))[1])
+    np.testing.assert_allclose(db(0.02), 2 * 2000.0 / (2000.0**2 - 300.0**2), rtol=1e-14)
+
+
+def test_two_ratios_at_one_frequency_are_refused():
+    from gearjax._dynamics import check_rayleigh_modes
+
+    with pytest.raises(gj.ModelError, match=r"damping.modes = \(1, 2\) are at one frequency"):
+        check_rayleigh_modes(_damping_of((1, 2), (0.02, 0.05)), np.asarray([843.0, 843.0, 1700.0]))
+    check_rayleigh_modes(_damping_of((1, 2), (0.02, 0.02)), np.asarray([843.0, 843.0]))  # one ratio
+    check_rayleigh_modes(_damping_of((1, 3), (0.02, 0.05)), np.asarray([843.0, 843.0, 1700.0]))
