@@ -120,9 +120,9 @@ def _rayleigh(system, omega_flexible):
     """a, b of C = aM + bK from (ω1, ζ1), (ω2, ζ2) (Eq. 23–24), written as
     a = 2ω1ω2 (ζ1/(ω1+ω2) − Δζ ω1/(ω2²−ω1²)), b = 2 (ζ1/(ω1+ω2) + Δζ ω2/(ω2²−ω1²)),
     Δζ = ζ2 − ζ1: the same numbers as Eq. 24's quotients, but exact when ζ1 = ζ2 however close
-    the two modes are (a symmetric rotor's x and y modes coincide; Eq. 24 is then 0/0, and
-    1e-9 rad/s apart it lost four digits). Different ratios at one frequency have no fit
-    (``check_rayleigh_modes``)."""
+    the two modes are (a symmetric rotor's x and y modes coincide, where Eq. 24 is 0/0; the
+    spur kubo-icr1.4's first two modes, 3.1e-9 rad/s apart, gave a and b 2.8e-5 off, now
+    2e-16). Different ratios at one frequency have no fit (``check_rayleigh_modes``)."""
     i, j = system.damping.modes
     w1, w2 = omega_flexible[i - 1], omega_flexible[j - 1]
     z1, z2 = system.damping.ratios[0], system.damping.ratios[1]
