@@ -287,6 +287,13 @@ def _harmonics_option(p) -> None:
                         "cover the retained modes)")
 
 
+def _cutoff_option(p, also: str = "") -> None:
+    """``--cutoff-hz``, its default twice the highest mesh frequency (``also``: and more)."""
+    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
+                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
+                        f"(default: twice the highest mesh frequency{also}, at least 2000 Hz)")
+
+
 def _dynamics_options(p, couplings) -> None:
     from ._simulate import METHODS, Settings
 
@@ -302,9 +309,7 @@ def _dynamics_options(p, couplings) -> None:
                         + ("; both runs the two and reports gamma (Eq. 31)" if "both" in couplings else ""))
     p.add_argument("--periods", type=_modes, default=1,
                    help="hunting periods analysed after the transient (default 1)")
-    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
-                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
-                        "(default: twice the highest mesh frequency, at least 2000 Hz)")
+    _cutoff_option(p)
 
 
 def _response_options(p, flag: str = "--response") -> None:
@@ -427,9 +432,7 @@ def _parser() -> _Parser:
                    help="a parameter axis too, COUNT values evenly spaced in the unit of its name: "
                         "a map over (speed, parameter)")
     _harmonics_option(p)
-    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
-                   help="keep the flexible modes below HZ (default: twice the highest mesh "
-                        "frequency, at least 2000 Hz)")
+    _cutoff_option(p)
     p.add_argument("--chunk", type=_modes, default=16, help="points per compiled batch (default 16)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
                    help="plot |mu| over speed (with --param: a map with the |mu| = 1 contour)")
@@ -518,9 +521,7 @@ def _parser() -> _Parser:
                    "(default: the model's)")
     p.add_argument("--pair", metavar="NAME",
                    help="the excited and observed gear pair, by name (default: the first pair)")
-    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
-                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
-                        "(default: twice the highest mesh frequency and STOP, at least 2000 Hz)")
+    _cutoff_option(p, " and STOP")
     p.add_argument("--output", type=_output_path, metavar="FILE.csv",
                    help="write one row per frequency (amplitudes, phases; units in the header)")
     p.add_argument("--plot", type=_plot_path, metavar="FILE.png",
@@ -533,9 +534,7 @@ def _parser() -> _Parser:
     p.add_argument("--eccentricity", type=_eccentricity, metavar="M",
                    help="every gear's eccentricity [m] (default: the model's; 1 um on every "
                         "gear when it has none)")
-    p.add_argument("--cutoff-hz", type=_positive_hz, metavar="HZ",
-                   help="keep the flexible modes below HZ, plus residual-flexibility vectors "
-                        "(default: twice the highest mesh frequency, at least 2000 Hz)")
+    _cutoff_option(p)
     p.add_argument("--output", type=_output_path, metavar="FILE.csv",
                    help="write one row per speed, per gear its 1x frequency, force and "
                         "amplitudes (units in the header)")
@@ -591,8 +590,10 @@ def _write(args, flag: str, write) -> None:
         args.written.append(path)
 
 
-def _write_figure(args, figure) -> None:
-    _write(args, "--plot", lambda f: figure.savefig(f, format=args.plot.suffix[1:].lower(), dpi=150))
+def _write_figure(args, figure, flag: str = "--plot") -> None:
+    """``figure`` as the file of ``flag`` (--plot, --shapes), in the format of its suffix."""
+    suffix = getattr(args, flag[2:]).suffix[1:].lower()
+    _write(args, flag, lambda f: figure.savefig(f, format=suffix, dpi=150))
 
 
 def _write_csv(args, columns: dict) -> None:
@@ -628,9 +629,7 @@ def _modal(args) -> None:
     if args.shapes is not None:
         from ._plot import mode_shape_figure
 
-        figure = mode_shape_figure(result, title=args.model)
-        _write(args, "--shapes", lambda f: figure.savefig(f, format=args.shapes.suffix[1:].lower(),
-                                                          dpi=150))
+        _write_figure(args, mode_shape_figure(result, title=args.model), "--shapes")
     if args.json:
         out = {"model": args.model, "rpm": result.rpm, "rigid_body_modes": result.rigid_body_modes,
                "frequencies_hz": [float(f) for f in result.frequencies_hz],

@@ -37,6 +37,7 @@ energy distribution in the first pair's U-V-W frame.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import equinox as eqx
@@ -890,6 +891,11 @@ class CampbellResult:
 
     def critical_speeds(self) -> tuple[CriticalSpeed, ...]:
         """The crossings of the branches with the excitation lines (``critical_speeds``)."""
+        return self._critical
+
+    @functools.cached_property
+    def _critical(self) -> tuple[CriticalSpeed, ...]:
+        # once per result: the table, the plot, the CSV and the JSON all read them
         return critical_speeds(self)
 
     def to_xarray(self):
