@@ -235,12 +235,15 @@ class FrequencyResponse:
                 "dte_per_force_amplitude_m_per_n": self.dte_per_force_amplitude_m_per_n,
                 "dte_per_force_phase_deg": self.dte_per_force_phase_deg}
 
-    def to_json(self) -> dict:
+    def _scalars(self) -> dict:
+        """The analysis' settings and its peak: JSON keys and Dataset attributes alike."""
         return {"rpm": self.rpm, "pair": self.pair, "cutoff_hz": self.cutoff_hz,
                 "retained_modes": self.retained_modes,
                 "mean_mesh_stiffness_n_per_m": self.mean_mesh_stiffness_n_per_m,
-                "natural_frequencies_hz": self.natural_frequencies_hz.tolist(),
-                "peak_hz": self.peak_hz,
+                "peak_hz": self.peak_hz}
+
+    def to_json(self) -> dict:
+        return {**self._scalars(), "natural_frequencies_hz": self.natural_frequencies_hz.tolist(),
                 **{k: np.asarray(v, float).tolist() for k, v in self.csv_columns().items()}}
 
     def to_xarray(self):
@@ -252,10 +255,7 @@ class FrequencyResponse:
         axis = columns.pop("frequency_hz")
         return dataset({**columns, "natural_frequencies_hz": self.natural_frequencies_hz},
                        lambda k, _: ("natural",) if k == "natural_frequencies_hz" else ("frequency_hz",),
-                       {"frequency_hz": axis},
-                       {"rpm": self.rpm, "pair": self.pair, "cutoff_hz": self.cutoff_hz,
-                        "retained_modes": self.retained_modes, "peak_hz": self.peak_hz,
-                        "mean_mesh_stiffness_n_per_m": self.mean_mesh_stiffness_n_per_m})
+                       {"frequency_hz": axis}, self._scalars())
 
     def table(self) -> str:
         amp = self.dte_per_error_amplitude_m_per_m
