@@ -189,10 +189,12 @@ def output_rows(reduced):
     return jnp.concatenate(rows), jnp.concatenate(static)
 
 
-def _outputs(reduced, ts, values, rate, mesh=None):
-    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from ``values``,
-    the combinations of ``output_rows`` with their static values (time, rows), and ``rate``,
-    δ̇ of each pair (time, pairs); ``mesh(ts, theta)`` gives kg and the mesh excitation there
+def _outputs(reduced, ts, values, rate, centres, mesh=None):
+    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from ``values``
+    and ``centres``, the combinations of ``output_rows`` with their static values (time, rows:
+    δ and θz apart from the gear centres', which a sweep's statistics may leave unread so that
+    its program drops them), and ``rate``, δ̇ of each pair (time, pairs);
+    ``mesh(ts, theta)`` gives kg and the mesh excitation there
     (default: ``mesh_state`` at each). The first pair's under today's keys (``dte``,
     ``mesh_force``, ``loa`` …), every pair's under ``pair_…`` (time, pairs, …)."""
     system = reduced.system
@@ -210,7 +212,7 @@ def _outputs(reduced, ts, values, rate, mesh=None):
         contact["pair_approach"] = backlash.approach(kg, excitation, delta)
     else:
         force = -(kg * delta - excitation + reduced.mesh_damping * rate)
-    centres = values[:, pairs + disks:].reshape(-1, pairs, 2, 2)  # (time, pair, gear, [LOA, OLOA])
+    centres = centres.reshape(-1, pairs, 2, 2)  # (time, pair, gear, [LOA, OLOA])
     cos_beta = jnp.stack([jnp.cos(g.base_helix_angle) for g in reduced.geometries])
     return {**contact,
         "dte": delta[:, 0],
@@ -252,7 +254,9 @@ def solve(system, settings: Settings, run: Plan, initial=None):
         final, ys = ys[-1], ys[:-1]
     n = omega.shape[0]
     rows, static = output_rows(reduced)
-    out = _outputs(reduced, ts, (ys[:, :n] / omega) @ rows.T + static, ys[:, n:] @ reduced.mesh_modal.T)
+    values = (ys[:, :n] / omega) @ rows.T + static
+    mesh = len(system.pairs) + len(system.disks)
+    out = _outputs(reduced, ts, values[:, :mesh], ys[:, n:] @ reduced.mesh_modal.T, values[:, mesh:])
     out.update(contact_outputs(system, out, run.revolutions))
     out["time"] = ts - start
     out["status"] = jnp.where((code == 0) & ~jnp.all(jnp.isfinite(ys)), NON_FINITE, code)
@@ -285,15 +289,15 @@ def _solve_harmonic(system, settings: Settings, run: Plan):
         [q @ rows[:mesh].T, 1j * problem.omega[..., None] * (q @ reduced.mesh_modal.T)],
         axis=-1), run.samples, per_mesh, start)
     centres = q @ rows[mesh:].T
-    values = jnp.concatenate([series[:, :mesh], harmonic.trajectory(
-        problem, centres, run.samples, per_mesh, start)], axis=1) + static
-    out = _outputs(reduced, ts, values, series[:, mesh:],
+    out = _outputs(reduced, ts, series[:, :mesh] + static[:mesh], series[:, mesh:],
+                   harmonic.trajectory(problem, centres, run.samples, per_mesh, start) + static[mesh:],
                    lambda ts, theta: harmonic.sampled_mesh_state(reduced, ts, theta, per_mesh))
     out.update(contact_outputs(system, out, run.revolutions))
     if run.torus:  # a train's period is too long to sample: the statistics from the torus
         out["torus"] = harmonic.torus_statistics(problem, x, rows, static, out)
     elif 2 * max(grid.shaft_orders) < run.samples // (per_mesh * run.revolutions):
         rms = harmonic.sampled_rms(problem, centres, per_mesh).reshape(pairs, 2, 2)
+        out["pair_loa_rms_m"], out["pair_oloa_rms_m"] = rms[..., 0], rms[..., 1]
         out["loa_rms_m"], out["oloa_rms_m"] = rms[0, :, 0], rms[0, :, 1]
     out["time"] = ts - start
     if has_backlash(system):  # its multipliers once, for |μ|max and the distance from a fold

@@ -41,8 +41,10 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
         "pair_mesh_force_min_n": jnp.min(out["pair_mesh_force"], axis=0),
         "pair_mesh_force_max_n": jnp.max(out["pair_mesh_force"], axis=0),
         "pair_tension_fraction": jnp.mean(out["pair_mesh_force"] < 0, axis=0),
-        "pair_loa_rms_m": _rms(out["pair_loa"]),  # (pairs, 2 gears), each in its pair's frame
-        "pair_oloa_rms_m": _rms(out["pair_oloa"]),
+        # (pairs, 2 gears), each in its pair's frame; without their histories a sweep's
+        # program drops the gear centres' samples over the hunting period
+        **{key: out[key] if key in out else _rms(out[key[:-6]])
+           for key in ("pair_loa_rms_m", "pair_oloa_rms_m")},
         **contact_statistics(out["mesh_force"]),
         "status": out["status"],
         "steps": out["steps"],

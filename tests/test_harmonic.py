@@ -192,5 +192,5 @@ def test_centre_rms_from_the_coefficients_equals_the_samples():
     settings = Settings()
     run = plan(system, settings)
     out = jax.jit(lambda: solve(system, settings, run))()
-    for key in ("loa", "oloa"):
+    for key in ("loa", "oloa", "pair_loa", "pair_oloa"):
         np.testing.assert_allclose(out[f"{key}_rms_m"], _rms(out[key]), rtol=1e-12)
