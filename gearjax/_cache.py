@@ -40,12 +40,21 @@ tail too), and JAX turns every cache read or write error into a warning and an o
 (`jax_raise_persistent_cache_errors` is False). Sharing can therefore cost a compile and a
 warning, never a wrong program; deleting the folder clears a damaged entry. JAX runs what it
 loads from the folder, so the folder must not be writable by other users.
+
+Size: the folder only grows (an edit of gearjax or a new jax compiles and traces afresh, a
+harmonic-balance grid leaves ~100 MB). `usage()` counts what it holds and `clear()` removes
+it, all of it or what was last used more than some days ago (`gearjax cache`); each removes
+only the entries gearjax and JAX write (`*-cache`, `*-atime`, `traced/*.exported`,
+`traced/*.plain`), never another file of a folder that `GEARJAX_CACHE` names. Clearing while
+another run uses the folder costs that run a compile, never a wrong program (a missing entry
+is an ordinary miss, and a file is removed whole).
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -124,3 +133,68 @@ def enable(environ: Mapping[str, str] = os.environ) -> Path | None:
             jax.config.update(name, value)
     FOLDER = path
     return path
+
+
+KINDS = {"compiled": ("*-cache", "*-atime"), "traced": ("traced/*.exported", "traced/*.plain")}
+"""The entries of each kind in the cache folder, as glob patterns: JAX's compiled programs and
+the traced ones of ``_traced`` (its temporary files, dot-named, are its writers' own)."""
+
+
+def entries(folder: Path) -> dict[str, list[Path]]:
+    """The files of each of ``KINDS`` in ``folder``."""
+    return {kind: sorted(p for pattern in patterns for p in folder.glob(pattern) if p.is_file())
+            for kind, patterns in KINDS.items()}
+
+
+def usage(folder: Path | None = None) -> dict:
+    """{"folder": path or None, and per kind of ``KINDS`` {"files": count, "bytes": size}} of
+    the cache folder (default: the one gearjax set, ``FOLDER``)."""
+    folder = FOLDER if folder is None else folder
+    found = entries(folder) if folder is not None else {kind: [] for kind in KINDS}
+    return {"folder": None if folder is None else str(folder),
+            **{kind: {"files": len(paths), "bytes": sum(_size(p) for p in paths)}
+               for kind, paths in found.items()}}
+
+
+def clear(folder: Path | None = None, older_than_days: float | None = None) -> dict:
+    """Remove the cache's entries (every one, or those last used more than
+    ``older_than_days`` days ago: the later of a file's access and modification times, its
+    access time as the file system keeps it); {"files": count, "bytes": size} removed. A file
+    that another run removed first, or that cannot be removed, is left to it."""
+    folder = FOLDER if folder is None else folder
+    if older_than_days is not None and not (older_than_days >= 0):
+        raise ValueError(f"older_than_days = {older_than_days!r}; valid range: >= 0")
+    removed = {"files": 0, "bytes": 0}
+    if folder is None:
+        return removed
+    before = None if older_than_days is None else time.time() - 86400.0 * older_than_days
+    for path in (p for paths in entries(folder).values() for p in paths):
+        try:
+            info = path.stat()
+            if before is not None and max(info.st_atime, info.st_mtime) >= before:
+                continue
+            path.unlink()
+        except OSError:
+            continue
+        removed["files"] += 1
+        removed["bytes"] += info.st_size
+    return removed
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:  # removed meanwhile by another run
+        return 0
+
+
+def why_none(environ: Mapping[str, str] = os.environ) -> str:
+    """Why gearjax set no cache folder (``FOLDER`` is None), in words."""
+    if jax.config.jax_compilation_cache_dir is not None:
+        return (f"JAX's own cache is configured ({jax.config.jax_compilation_cache_dir}): gearjax "
+                "leaves it alone")
+    if not jax.config.jax_enable_compilation_cache:
+        return "JAX's compilation cache is turned off (jax_enable_compilation_cache)"
+    if cache_dir(environ, sys.platform) is None:
+        return f"{ENV}={environ.get(ENV)!r} turns it off"
+    return f"the folder {cache_dir(environ, sys.platform)} cannot be written"

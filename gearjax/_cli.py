@@ -1,5 +1,5 @@
 """The ``gearjax`` command line: modal, campbell, simulate, sweep, stability, response-curve,
-sensitivity, optimise, fit, geometry, parameters, case.
+sensitivity, optimise, fit, geometry, parameters, case, cache.
 
 Every argument is checked before a model is loaded or anything is compiled, output
 destinations (``--output``, ``--plot``) included: each is tried with a probe file in its
@@ -550,7 +550,22 @@ def _parser() -> _Parser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p = case_sub.add_parser("show", help="print a case's model file (it loads unchanged)")
     p.add_argument("name", metavar="NAME")
+
+    p = sub.add_parser("cache", help="the compilation cache's folder and size; --clear empties it",
+                       description="the compilation cache's folder and size (docs/workflows.md)")
+    p.add_argument("--clear", action="store_true",
+                   help="remove the compiled and traced programs (the next runs compile again)")
+    p.add_argument("--older-than", type=_age, metavar="DAYS",
+                   help="with --clear: only those last used more than DAYS days ago")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return parser
+
+
+def _age(text: str) -> float:
+    value = _number(text, "; valid range: >= 0 days")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: >= 0 days")
+    return value
 
 
 def _load(args):
@@ -805,6 +820,32 @@ def _case(args) -> None:
                 print(f"{name:<{width}}  {text}")
     else:
         sys.stdout.write(case_text(args.name))
+
+
+def _cache_command(args) -> None:
+    from . import _cache
+
+    if args.older_than is not None and not args.clear:
+        raise ModelError("--older-than selects what --clear removes; give --clear with it")
+    folder = _cache.FOLDER
+    removed = _cache.clear(older_than_days=args.older_than) if args.clear else None
+    found = _cache.usage()
+    if args.json:
+        _emit({**found, **({"removed": removed} if removed else {}),
+               **({} if folder else {"note": "no gearjax cache: " + _cache.why_none()})})
+        return
+    if folder is None:
+        print(f"no gearjax cache: {_cache.why_none()}")
+        return
+    if removed:
+        print(f"removed {removed['files']} files, {_megabytes(removed['bytes'])}")
+    print(f"cache folder: {folder} ({_cache.ENV} moves it, {_cache.ENV}=off turns it off)")
+    for kind in _cache.KINDS:
+        print(f"{kind} programs: {found[kind]['files']} files, {_megabytes(found[kind]['bytes'])}")
+
+
+def _megabytes(size: int) -> str:
+    return f"{size / 1e6:.1f} MB"
 
 
 def _dynamic_system(args):
@@ -1215,8 +1256,8 @@ _COMMANDS = {"modal": _modal, "campbell": _campbell, "geometry": _geometry,
              "simulate": _simulate, "sweep": _sweep, "stability": _stability,
              "response-curve": _response_curve,
              "sensitivity": _sensitivity, "optimise": _optimise,
-             "fit": _fit, "parameters": _parameters, "case": _case}
-QUICK = frozenset({"geometry", "parameters", "case"})
+             "fit": _fit, "parameters": _parameters, "case": _case, "cache": _cache_command}
+QUICK = frozenset({"geometry", "parameters", "case", "cache"})
 """The commands that answer at once (no solve): no status line."""
 
 

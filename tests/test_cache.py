@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -58,6 +59,42 @@ def test_unusable_folder_is_one_line_not_a_failure(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("gearjax: no compilation cache:"), err
     assert _cache.usable(tmp_path / "new" / "jax") and (tmp_path / "new" / "jax").is_dir()
+
+
+def _entries(folder: Path, days_ago: dict[str, float]) -> None:
+    """The cache's own entries and a file of the user's in ``folder``, each last used
+    ``days_ago`` days ago (access and modification times)."""
+    (folder / "traced").mkdir(parents=True)
+    for name, age in days_ago.items():
+        path = folder / name
+        path.write_bytes(b"x" * (100 + len(name)))
+        stamp = time.time() - 86400.0 * age
+        os.utime(path, (stamp, stamp))
+
+
+CACHE_FILES = {"jit_f-aa-cache": 40, "jit_f-aa-atime": 40, "jit_g-bb-cache": 0.5,
+               "traced/cc.exported": 10, "traced/dd.plain": 0.1}
+USER_FILES = {"notes.txt": 400, "traced/.cc.exported.1f2e": 400}  # its own, a writer's temporary
+
+
+def test_usage_counts_and_clear_removes_only_the_caches_entries(tmp_path):
+    _entries(tmp_path, {**CACHE_FILES, **USER_FILES})
+    size = {name: (tmp_path / name).stat().st_size for name in CACHE_FILES}
+    found = _cache.usage(tmp_path)
+    assert found == {"folder": str(tmp_path),
+                     "compiled": {"files": 3, "bytes": sum(v for k, v in size.items() if "/" not in k)},
+                     "traced": {"files": 2, "bytes": sum(v for k, v in size.items() if "/" in k)}}
+    # last used more than a day ago: two compiled entries and the traced program, not the rest
+    old = ("jit_f-aa-cache", "jit_f-aa-atime", "traced/cc.exported")
+    assert _cache.clear(tmp_path, older_than_days=1) == {
+        "files": 3, "bytes": sum(size[name] for name in old)}
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file()) == sorted(
+        [name for name in {**CACHE_FILES, **USER_FILES} if name not in old])
+    assert _cache.clear(tmp_path) == {"files": 2, "bytes": size["jit_g-bb-cache"] + size["traced/dd.plain"]}
+    assert all((tmp_path / name).exists() for name in USER_FILES)
+    assert _cache.usage(tmp_path)["compiled"] == {"files": 0, "bytes": 0}
+    with pytest.raises(ValueError, match=r"older_than_days = -1; valid range: >= 0"):
+        _cache.clear(tmp_path, older_than_days=-1)
 
 
 # ------------------------------------------------------------------------ in fresh processes
@@ -140,3 +177,31 @@ def test_the_time_engines_solver_names_are_its_classes():
     from gearjax import _integrate, _simulate
 
     assert tuple(_integrate.SOLVERS) == _simulate.SOLVERS
+
+
+def test_the_cache_command_reports_and_clears_the_folder(tmp_path):
+    folder = tmp_path / "jax"
+    _entries(folder, {**CACHE_FILES, **USER_FILES})
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE",
+                                                                     "GEARJAX_CACHE"))}
+
+    def cache(*argv, value=str(folder)):
+        done = subprocess.run([sys.executable, "-m", "gearjax", "cache", *argv], capture_output=True,
+                              text=True, env={**env, _cache.ENV: value}, timeout=120)
+        return done.returncode, done.stdout, done.stderr
+
+    status, out, _ = cache("--json")
+    assert status == 0 and json.loads(out) == _cache.usage(folder)
+    status, out, _ = cache("--clear", "--older-than", "1", "--json")
+    assert status == 0 and json.loads(out)["removed"]["files"] == 3
+    status, out, _ = cache("--clear")
+    assert status == 0 and out.splitlines()[0].startswith("removed 2 files")
+    assert "compiled programs: 0 files" in out and sorted(p.name for p in folder.rglob("*")) == [
+        ".cc.exported.1f2e", "notes.txt", "traced"]
+    status, out, _ = cache("--json", value="off")
+    assert status == 0 and json.loads(out)["folder"] is None
+    assert json.loads(out)["note"] == "no gearjax cache: GEARJAX_CACHE='off' turns it off"
+    status, _, err = cache("--older-than", "2")
+    assert status == 2 and "--older-than selects what --clear removes" in err
+    status, _, err = cache("--clear", "--older-than", "-2")
+    assert status == 2 and "-2 is out of range; valid range: >= 0 days" in err
