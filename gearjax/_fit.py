@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _traced as traced
 from ._bounds import box
 from ._files import dataset, parameter_units, read_text
 from ._minimise import minimise
@@ -214,8 +215,7 @@ def _model(x, system, speeds, index, weights, names, settings, kind, run, pair=0
     return pair_statistic(stats, f"{kind}_m", pair), jnp.max(stats["status"])
 
 
-@functools.partial(jax.jit, static_argnames=("names", "settings", "kind", "run", "pair"))
-def _model_and_jacobian(x, system, speeds, index, weights, names, settings, kind, run, pair=0):
+def _model_and_jacobian(x, system, speeds, index, weights, names, settings, kind, run, pair):
     """(model at the data [m], ∂model/∂x [m per unit of each name], status): forward mode."""
     def f(x):
         y, status = _model(x, system, speeds, index, weights, names, settings, kind, run, pair)
@@ -223,6 +223,10 @@ def _model_and_jacobian(x, system, speeds, index, weights, names, settings, kind
 
     jacobian, (y, status) = jax.jacfwd(f, has_aux=True)(x)
     return y, jacobian, status
+
+
+# kept traced (``_traced``): every fit traced its forward-mode program again
+_model_and_jacobian_jit = traced.jit(_model_and_jacobian, static_argnums=(5, 6, 7, 8, 9))
 
 
 # --------------------------------------------------------------------------- the fit
@@ -457,12 +461,11 @@ def fit(system, measurement: Measurement, names, *, rpm=None, bounds: dict | Non
         index, weights = periodic_weights(measurement.points, window, s.run.samples)
     else:
         index, weights = np.zeros((1, 4), int), np.zeros((1, 4))
-    arguments = dict(system=s.system, speeds=jnp.asarray(rpm_to_rad_per_s(speeds)), index=jnp.asarray(index),
-                     weights=jnp.asarray(weights), names=names, settings=s.settings,
-                     kind=measurement.kind, run=s.run, pair=mesh)
+    arguments = (s.system, jnp.asarray(rpm_to_rad_per_s(speeds)), jnp.asarray(index), jnp.asarray(weights),
+                 names, s.settings, measurement.kind, s.run, mesh)
 
     def evaluate(x):
-        y, jac, status = jax.device_get(_model_and_jacobian(jnp.asarray(x, float), **arguments))
+        y, jac, status = jax.device_get(_model_and_jacobian_jit(jnp.asarray(x, float), *arguments))
         if int(status) != 0:
             return None
         return _residuals(y, measurement), (jac - jac.mean(axis=0)) if history else jac, y

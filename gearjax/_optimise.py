@@ -29,7 +29,16 @@ from ._minimise import minimise
 from ._overrides import apply_overrides, parameter
 from ._progress import Progress
 from ._simulate import check_status
-from ._study import RESPONSES, _reduce, check_names, check_speeds, pair_index, pair_statistic, study
+from ._study import (
+    RESPONSES,
+    _reduce,
+    check_names,
+    check_speeds,
+    pair_index,
+    pair_statistic,
+    study,
+    value_and_grad,
+)
 from ._sweep import SweepResult, sweep
 from ._units import rad_per_s_to_rpm
 from ._validation import IntegrationError, ModelError
@@ -242,7 +251,7 @@ def optimise(system, names, rpm=None, *, bounds: dict | None = None, response: s
     space = box(names, [parameter(system, n).get(system) for n in names], bounds)
     subject = study(system, names, rpm, response=response, reduce=reduce, coupling=coupling, pair=pair,
                     **options)
-    loss = jax.jit(jax.value_and_grad(lambda z: subject(space.to_x(z)), has_aux=True))
+    loss = value_and_grad(subject, space)
     if progress is None:
         progress = sys.stderr.isatty()
     visited = descend(loss, space.to_z(space.start), steps=steps, learning_rate=learning_rate,

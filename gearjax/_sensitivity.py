@@ -41,7 +41,7 @@ import numpy as np
 
 from ._files import dataset, parameter_units
 from ._simulate import check_status
-from ._study import Study, study
+from ._study import study, value_and_grad
 from ._units import si_unit
 
 
@@ -100,11 +100,6 @@ class Sensitivity:
         lines += [f"{name:<{width}} {self.values[name]:>13.6g} {self.gradient[name]:>14.6e} "
                   f"{self.gradient_per_unit[name]:>15.6e}" for name in self.names]
         return "\n".join(lines)
-
-
-def value_and_grad(subject: Study):
-    """The jitted x ↦ ((response, status), d response/dx) of a ``Study`` [per name unit]."""
-    return jax.jit(jax.value_and_grad(subject, has_aux=True))
 
 
 def sensitivity(system, names, rpm=None, *, response: str = "dte_rms", reduce: str = "mean",

@@ -20,6 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _traced as traced
+from ._bounds import Box
 from ._overrides import apply_overrides, parameter
 from ._simulate import Plan, Settings, at_fold, pair_names, plan
 from ._steady import steady_state
@@ -164,6 +166,33 @@ class Study:
         """(scalar response, worst solver status): pure JAX, differentiable in ``values``."""
         value, status = self.per_speed(values)
         return _reduce(value, self.reduce), jnp.max(status)
+
+    def static(self) -> tuple:
+        """Every field but the system, hashable: what a traced program of the study is keyed by."""
+        return (self.names, tuple(self.rpm.tolist()), self.response, self.reduce, self.settings,
+                self.run, self.pair)
+
+
+def _value_and_grad(z, system, box, static):
+    """((response, status), d response/dz) of the ``Study`` of ``system`` and ``static``
+    (``Study.static``) at z: the parameters themselves, or their unconstrained coordinates
+    in the bounds ``box`` (``Box``'s fields) where given."""
+    names, rpm, *rest = static
+    subject = Study(system, names, np.asarray(rpm), *rest)
+    to_x = (lambda z: z) if box is None else Box(*box).to_x
+    return jax.value_and_grad(lambda z: subject(to_x(z)), has_aux=True)(z)
+
+
+# kept traced (``_traced``): the reverse-mode program of a harmonic-balance study takes seconds
+# to trace, which every sensitivity and optimisation run paid again
+_value_and_grad_jit = traced.jit(_value_and_grad, static_argnums=(3,))
+
+
+def value_and_grad(subject: Study, box: Box | None = None):
+    """The jitted z ↦ ((response, status), d response/dz) of ``subject`` [per name unit]: z the
+    parameters, or with ``box`` their unconstrained coordinates (``Box.to_x``)."""
+    fields = None if box is None else (box.lo, box.hi, box.start, box.scale)
+    return lambda z: _value_and_grad_jit(z, subject.system, fields, subject.static())
 
 
 def study(system, names, rpm=None, *, response: str = "dte_rms", reduce: str = "mean",

@@ -112,6 +112,20 @@ def test_a_sweep_through_the_exported_program_is_the_plain_one(monkeypatch, tmp_
         np.testing.assert_array_equal(exported.stats[k], v, err_msg=k)
 
 
+def test_a_gradient_through_the_exported_program_is_the_plain_one(monkeypatch, tmp_path):
+    """A sensitivity's reverse-mode program (the implicit gradient of the harmonic balance)
+    exports and gives the plain jit's numbers to the last bit."""
+    system = gj.load_model("yu2017")
+    names = ("pair.profile_error_um", "bearing.driving-1.kyy_n_per_m")
+    runs = []
+    for folder in (None, tmp_path):
+        monkeypatch.setattr(_cache, "FOLDER", folder)
+        runs.append(gj.sensitivity(system, names, [1500.0], harmonics=8))
+    assert list((tmp_path / "traced").glob("*" + _traced.SUFFIX))
+    plain, exported = runs
+    assert exported.value == plain.value and exported.gradient == plain.gradient
+
+
 # A program with a host callback, which jax.export refuses (the time engine's solve has them).
 CALLBACK = """
 import json
