@@ -28,6 +28,7 @@ import io
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -44,6 +45,7 @@ TABLE_ROWS = 40
 """The most points ``response-curve`` lists in its text table (every k-th: the JSON and the
 CSV hold them all)."""
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
 
 class _UsageError(Exception):
@@ -61,7 +63,13 @@ class _Exit(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that raises instead of exiting, so ``main`` returns the status itself."""
+    """argparse that raises instead of exiting, so ``main`` returns the status itself, and
+    reads a negative number in scientific notation as a value (``--torque -1e3``), not as an
+    unknown option: argparse's own pattern knows only ``-12`` and ``-1.5``."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message):
         raise _UsageError(self.prog, message)

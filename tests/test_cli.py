@@ -214,3 +214,16 @@ def test_progress_says_compiling_until_the_first_item_and_shows_values(capsys):
     with status("simulate", False):
         pass
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("text", ["-1e3", "-2.5E+2", "-.5e1", "-7."])
+def test_a_negative_number_in_any_notation_is_a_value(capsys, text):
+    """argparse reads ``-1e3`` as an unknown option unless told otherwise: the value's own
+    check must answer, not "expected one argument"."""
+    from gearjax._cli import _parser
+
+    assert _parser().parse_args(["simulate", "yu2017", "--torque", text]).torque == float(text)
+    code, _, err = run(capsys, "unbalance", "yu2017", "--rpm", "500:2000:4", "--eccentricity", text)
+    assert code == 2 and f"{text} is out of range; valid range: 0 to 0.01 m" in err
+    code, _, err = run(capsys, "unbalance", "yu2017", "--rpm", "500:2000:4", "--eccentricity", "-e")
+    assert code == 2 and "expected one argument" in err
