@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
+
+from ._validation import namespace
 
 Scalar = Float[Array, ""]
 
@@ -41,7 +43,7 @@ def plane_of_action_angle(mounting_angle, pressure_angle, rotation: int):
     """ψ of Eq. 6: α − φ when Ω1 points along +Z, α + φ − π along −Z."""
     if rotation == 1:
         return mounting_angle - pressure_angle
-    return mounting_angle + pressure_angle - jnp.pi
+    return mounting_angle + pressure_angle - np.pi
 
 
 def pair_geometry(pair, rotation: int) -> PairGeometry:
@@ -57,21 +59,22 @@ def pair_geometry(pair, rotation: int) -> PairGeometry:
     transverse one. εα = (√(ra1²−Rb1²) + √(ra2²−Rb2²) − a sin φ)/pbt with a = r1 + r2
     (the gears mesh at the reference centre distance), εβ = b|tan βb|/pbt.
     """
+    xp, (pair,) = namespace(pair)
     mt, phi, beta = pair.module, pair.pressure_angle, pair.helix_angle
-    mn = mt * jnp.cos(beta)
+    mn = mt * xp.cos(beta)
     r = mt * pair.teeth / 2
-    rb = r * jnp.cos(phi)
+    rb = r * xp.cos(phi)
     m_addendum = mn if pair.addendum_reference == "normal" else mt
     ra = r + (pair.addendum + pair.addendum_modification) * m_addendum
     a = r[0] + r[1]
-    beta_b = jnp.arctan(jnp.tan(beta) * jnp.cos(phi))
-    pbt = jnp.pi * mt * jnp.cos(phi)
-    ug = (rb[0] + rb[1]) * jnp.tan(phi)
-    reach = jnp.sqrt(jnp.maximum(ra**2 - rb**2, 0.0))
+    beta_b = xp.arctan(xp.tan(beta) * xp.cos(phi))
+    pbt = xp.pi * mt * xp.cos(phi)
+    ug = (rb[0] + rb[1]) * xp.tan(phi)
+    reach = xp.sqrt(xp.maximum(ra**2 - rb**2, 0.0))
     start = ug - reach[1]
     end = reach[0]
     eps_alpha = (end - start) / pbt
-    eps_beta = pair.face_width * jnp.abs(jnp.tan(beta_b)) / pbt
+    eps_beta = pair.face_width * xp.abs(xp.tan(beta_b)) / pbt
     return PairGeometry(
         pitch_radii=r,
         base_radii=rb,
@@ -91,7 +94,8 @@ def pair_geometry(pair, rotation: int) -> PairGeometry:
 
 def involute(alpha):
     """inv α = tan α − α, the polar angle of the involute at pressure angle α (ISO 21771)."""
-    return jnp.tan(alpha) - alpha
+    xp, (alpha,) = namespace(alpha)
+    return xp.tan(alpha) - alpha
 
 
 def tip_thickness(pair, geometry: PairGeometry):
@@ -102,11 +106,12 @@ def tip_thickness(pair, geometry: PairGeometry):
     involute tooth thins towards the tip as s_y = d_y·(s_t/d + inv αt − inv α_y) with
     cos α_y = d_b/d_y. At the tip d_y = d_a; s_at ≤ 0 is a pointed tooth.
     """
+    xp, (pair, geometry) = namespace(pair, geometry)
     mt, phi = pair.module, pair.pressure_angle
     m_addendum = geometry.normal_module if pair.addendum_reference == "normal" else mt
-    reference = mt * jnp.pi / 2 + 2 * pair.addendum_modification * m_addendum * jnp.tan(phi)
+    reference = mt * xp.pi / 2 + 2 * pair.addendum_modification * m_addendum * xp.tan(phi)
     d, da = 2 * geometry.pitch_radii, 2 * geometry.tip_radii
-    alpha_tip = jnp.arccos(jnp.clip(geometry.base_radii / geometry.tip_radii, -1.0, 1.0))
+    alpha_tip = xp.arccos(xp.clip(geometry.base_radii / geometry.tip_radii, -1.0, 1.0))
     return da * (reference / d + involute(phi) - involute(alpha_tip))
 
 
@@ -117,8 +122,10 @@ def gear_blank_inertia(teeth, module, face_width, density, bore_diameter=0.0):
     less a bore: m = ρ b π (d² − d_i²)/4, Ip = m (d² + d_i²)/8,
     I = Ip/2 + m b²/12 (about a diameter through the centre).
     """
+    _, (teeth, module, face_width, density, bore_diameter) = namespace(
+        teeth, module, face_width, density, bore_diameter)
     d = module * teeth
-    mass = density * face_width * jnp.pi * (d**2 - bore_diameter**2) / 4
+    mass = density * face_width * np.pi * (d**2 - bore_diameter**2) / 4
     polar = mass * (d**2 + bore_diameter**2) / 8
     transverse = polar / 2 + mass * face_width**2 / 12
     return mass, transverse, polar

@@ -12,14 +12,16 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._geometry import PairGeometry
+from ._validation import namespace
 
 
 def local_frame(psi, rotation: int) -> Float[Array, "3 3"]:
     """T of Eq. 7: rows are U, V, W in global X-Y-Z, so that local = T @ global."""
-    s, c = jnp.sin(psi), jnp.cos(psi)
+    xp, (psi,) = namespace(psi)
+    s, c = xp.sin(psi), xp.cos(psi)
     if rotation == 1:
-        return jnp.array([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
-    return jnp.array([[-s, c, 0.0], [-c, -s, 0.0], [0.0, 0.0, 1.0]])
+        return xp.array([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
+    return xp.array([[-s, c, 0.0], [-c, -s, 0.0], [0.0, 0.0, 1.0]])
 
 
 def pair_transform(psi, rotation: int) -> Float[Array, "12 12"]:

@@ -38,6 +38,8 @@ from ._validation import (
     check_index,
     check_shape,
     deg,
+    floats,
+    namespace,
 )
 
 Scalar = Float[Array, ""]
@@ -64,10 +66,6 @@ PRESSURE_ANGLE_DEG = (10.0, 45.0)         # transverse, degrees (a physics check
 MESH_STIFFNESS = PAIR.si_plausible("mesh_stiffness_n_per_m")           # N/m
 STIFFNESS_PER_LENGTH = PAIR.si_plausible("stiffness_per_length_n_per_m2")  # N/m^2
 MAX_CONTACT_RATIO = 4.0                   # transverse
-
-
-def _f(x):
-    return jnp.asarray(x, dtype=float)
 
 
 def _check_choices(name: str, values: tuple, choices: tuple, count: int):
@@ -97,12 +95,12 @@ class Shaft(eqx.Module):
     - ``density`` 100 to 30 000 kg/m³: foams to beyond osmium (22 590 kg/m³).
     """
 
-    lengths: Float[Array, " seg"] = eqx.field(converter=_f)
-    outer_diameters: Float[Array, " seg"] = eqx.field(converter=_f)
-    inner_diameters: Float[Array, " seg"] = eqx.field(converter=_f)
-    youngs_modulus: Scalar = eqx.field(converter=_f)
-    poisson_ratio: Scalar = eqx.field(converter=_f)
-    density: Scalar = eqx.field(converter=_f)
+    lengths: Float[Array, " seg"] = eqx.field(converter=floats)
+    outer_diameters: Float[Array, " seg"] = eqx.field(converter=floats)
+    inner_diameters: Float[Array, " seg"] = eqx.field(converter=floats)
+    youngs_modulus: Scalar = eqx.field(converter=floats)
+    poisson_ratio: Scalar = eqx.field(converter=floats)
+    density: Scalar = eqx.field(converter=floats)
     elements: tuple[int, ...] = eqx.field(static=True)
     name: str = eqx.field(static=True, default="shaft")
     # Shear coefficient of each segment: "hollow" (Cowper's hollow-circle formula) or "solid"
@@ -131,7 +129,8 @@ class Shaft(eqx.Module):
         for key in ("length_mm", "outer_diameter_mm", "inner_diameter_mm"):
             check_key(where, self, SEGMENT, key)
         if np.ndim(self.outer_diameters) == 1 and not _traced(self):
-            for s, (do, di) in enumerate(zip(self.outer_diameters, self.inner_diameters)):
+            for s, (do, di) in enumerate(zip(np.asarray(self.outer_diameters),
+                                             np.asarray(self.inner_diameters))):
                 if di >= do:
                     raise ModelError(
                         f"{where}.inner_diameters[{s}] = {float(di):g} m must be smaller than "
@@ -155,9 +154,10 @@ class Shaft(eqx.Module):
 
     def node_positions(self) -> Float[Array, " nodes"]:
         """Axial position z [m] of every node."""
+        xp, (lengths,) = namespace(self.lengths)
         seg = np.asarray(self.element_segments())
-        element_lengths = self.lengths[seg] / np.asarray(self.elements)[seg]
-        return jnp.concatenate([jnp.zeros(1), jnp.cumsum(element_lengths)])
+        element_lengths = lengths[seg] / np.asarray(self.elements)[seg]
+        return xp.concatenate([xp.zeros(1), xp.cumsum(element_lengths)])
 
     def segment_end_nodes(self) -> tuple[int, ...]:
         """Node index at the start of each segment, and the last node."""
@@ -183,13 +183,13 @@ class Disk(eqx.Module):
     run-out, a few µm to a few hundred µm in practice).
     """
 
-    mass: Scalar = eqx.field(converter=_f)
-    transverse_inertia: Scalar = eqx.field(converter=_f)
-    polar_inertia: Scalar = eqx.field(converter=_f)
+    mass: Scalar = eqx.field(converter=floats)
+    transverse_inertia: Scalar = eqx.field(converter=floats)
+    polar_inertia: Scalar = eqx.field(converter=floats)
     shaft: int = eqx.field(static=True)
     node: int = eqx.field(static=True)
-    eccentricity: Scalar = eqx.field(converter=_f, default=0.0)
-    eccentricity_phase: Scalar = eqx.field(converter=_f, default=0.0)
+    eccentricity: Scalar = eqx.field(converter=floats, default=0.0)
+    eccentricity_phase: Scalar = eqx.field(converter=floats, default=0.0)
     name: str = eqx.field(static=True, default="disk")
 
     def __check_init__(self):
@@ -215,14 +215,14 @@ class Bearing(eqx.Module):
     ≤ 1e12 (whose impedance at 1 kHz is as stiff as that).
     """
 
-    stiffness: Float[Array, 6] = eqx.field(converter=_f)
+    stiffness: Float[Array, 6] = eqx.field(converter=floats)
     shaft: int = eqx.field(static=True)
     node: int = eqx.field(static=True)
-    damping: Float[Array, 6] = eqx.field(converter=_f, default=(0.0,) * 6)
+    damping: Float[Array, 6] = eqx.field(converter=floats, default=(0.0,) * 6)
     name: str = eqx.field(static=True, default="bearing")
     # Cross-coupled translational terms (kxy, kyx) [N/m] and (cxy, cyx) [N s/m], any sign.
-    cross_stiffness: Float[Array, 2] = eqx.field(converter=_f, default=(0.0, 0.0))
-    cross_damping: Float[Array, 2] = eqx.field(converter=_f, default=(0.0, 0.0))
+    cross_stiffness: Float[Array, 2] = eqx.field(converter=floats, default=(0.0, 0.0))
+    cross_damping: Float[Array, 2] = eqx.field(converter=floats, default=(0.0, 0.0))
 
     def __check_init__(self):
         where = f"bearing '{self.name}'"
@@ -287,24 +287,24 @@ class GearPair(eqx.Module):
       breakage; gearjax rejects only the geometrically impossible s_at ≤ 0.
     """
 
-    teeth: Float[Array, 2] = eqx.field(converter=_f)
-    module: Scalar = eqx.field(converter=_f)
-    pressure_angle: Scalar = eqx.field(converter=_f)
-    helix_angle: Scalar = eqx.field(converter=_f)
-    face_width: Scalar = eqx.field(converter=_f)
+    teeth: Float[Array, 2] = eqx.field(converter=floats)
+    module: Scalar = eqx.field(converter=floats)
+    pressure_angle: Scalar = eqx.field(converter=floats)
+    helix_angle: Scalar = eqx.field(converter=floats)
+    face_width: Scalar = eqx.field(converter=floats)
     driving: int = eqx.field(static=True)
     driven: int = eqx.field(static=True)
-    addendum_modification: Float[Array, 2] = eqx.field(converter=_f, default=(0.0, 0.0))
-    addendum: Scalar = eqx.field(converter=_f, default=1.0)
-    mounting_angle: Scalar = eqx.field(converter=_f, default=0.0)
-    mesh_stiffness: Scalar = eqx.field(converter=_f, default=0.0)
-    stiffness_per_length: Scalar = eqx.field(converter=_f, default=0.0)
+    addendum_modification: Float[Array, 2] = eqx.field(converter=floats, default=(0.0, 0.0))
+    addendum: Scalar = eqx.field(converter=floats, default=1.0)
+    mounting_angle: Scalar = eqx.field(converter=floats, default=0.0)
+    mesh_stiffness: Scalar = eqx.field(converter=floats, default=0.0)
+    stiffness_per_length: Scalar = eqx.field(converter=floats, default=0.0)
     # made per pair, not at import: an array made at import would start JAX's backend before
     # a distributed run could join (jax.distributed.initialize must come first)
     profile_errors: tuple = eqx.field(default_factory=lambda: (HarmonicProfile(), HarmonicProfile()))
-    misalignment: Float[Array, 4] = eqx.field(converter=_f, default=(0.0,) * 4)
-    backlash: Scalar = eqx.field(converter=_f, default=0.0)
-    contact_smoothing: Scalar = eqx.field(converter=_f, default=1e-8)
+    misalignment: Float[Array, 4] = eqx.field(converter=floats, default=(0.0,) * 4)
+    backlash: Scalar = eqx.field(converter=floats, default=0.0)
+    contact_smoothing: Scalar = eqx.field(converter=floats, default=1e-8)
     stiffness_model: str = eqx.field(static=True, default="constant")
     contact: str = eqx.field(static=True, default="linear")
     lever_radius: str = eqx.field(static=True, default="base")
@@ -346,7 +346,7 @@ class GearPair(eqx.Module):
                     "backlash_um", "contact_smoothing_um"):
             check_key(where, self, PAIR, key)
         if (_is_concrete(self.backlash) and _is_concrete(self.contact_smoothing)
-                and 0 < self.backlash < 4 * self.contact_smoothing):
+                and 0 < float(self.backlash) < 4 * float(self.contact_smoothing)):
             raise ModelError(
                 f"{where}.backlash = {m_to_um(self.backlash):g} µm is below 4 × contact_smoothing = "
                 f"{4 * m_to_um(self.contact_smoothing):g} µm; valid: 0 (no backlash: the back flanks "
@@ -420,8 +420,8 @@ class Damping(eqx.Module):
     both models.
     """
 
-    ratios: Float[Array, 2] = eqx.field(converter=_f, default=(0.02, 0.02))
-    mesh_ratio: Scalar = eqx.field(converter=_f, default=0.05)
+    ratios: Float[Array, 2] = eqx.field(converter=floats, default=(0.02, 0.02))
+    mesh_ratio: Scalar = eqx.field(converter=floats, default=0.05)
     modes: tuple[int, int] = eqx.field(static=True, default=(1, 2))
     model: str = eqx.field(static=True, default="rayleigh")
 
@@ -454,8 +454,8 @@ class System(eqx.Module):
     disks: tuple[Disk, ...]
     bearings: tuple[Bearing, ...]
     pairs: tuple[GearPair, ...]
-    speed: Scalar = eqx.field(converter=_f, default=0.0)
-    torque: Scalar = eqx.field(converter=_f, default=0.0)
+    speed: Scalar = eqx.field(converter=floats, default=0.0)
+    torque: Scalar = eqx.field(converter=floats, default=0.0)
     damping: Damping = eqx.field(default_factory=Damping)  # not at import: see GearPair
     rotation: int = eqx.field(static=True, default=1)
     input_shaft: int = eqx.field(static=True, default=0)

@@ -331,7 +331,7 @@ def _blank_inertia(t: _Table, shaft: Shaft, pairs, index: int) -> tuple[float, f
     density = t.value("blank_density_kg_per_m3", float(shaft.density))
     bore = _si(t, "bore_diameter_mm")
     return tuple(float(v) for v in gear_blank_inertia(
-        pair.teeth[side], pair.module, pair.face_width, density, bore))
+        np.asarray(pair.teeth)[side], pair.module, pair.face_width, density, bore))
 
 
 def _disk(t: _Table, shafts: list[Shaft], shaft_names: list[str], pairs, index: int, is_gear: bool):

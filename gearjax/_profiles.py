@@ -24,11 +24,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._schema import PROFILE, PROFILE_FORMS, check_key
-from ._validation import ModelError, check_increasing, check_shape, is_zero
-
-
-def _f(x):
-    return jnp.asarray(x, dtype=float)
+from ._validation import ModelError, check_increasing, check_shape, floats, is_zero
 
 
 def _piecewise_linear_integral(shape, kinks, lead, slope, z_lo, z_hi, base_pitch, active_length):
@@ -58,8 +54,8 @@ class HarmonicProfile(eqx.Module):
     "ef" amplitude (docs/theory.md §12 point 5).
     """
 
-    amplitude: Float[Array, ""] = eqx.field(converter=_f, default=0.0)
-    phase: Float[Array, ""] = eqx.field(converter=_f, default=0.0)
+    amplitude: Float[Array, ""] = eqx.field(converter=floats, default=0.0)
+    phase: Float[Array, ""] = eqx.field(converter=floats, default=0.0)
     order: int = eqx.field(static=True, default=1)
     form: str = eqx.field(static=True, default="profile")
 
@@ -103,8 +99,8 @@ class TipRelief(eqx.Module):
     (s → εα·pbt), for the driven gear its start (s → 0); ``gear`` says which.
     """
 
-    depth: Float[Array, ""] = eqx.field(converter=_f)
-    length: Float[Array, ""] = eqx.field(converter=_f)
+    depth: Float[Array, ""] = eqx.field(converter=floats)
+    length: Float[Array, ""] = eqx.field(converter=floats)
     gear: int = eqx.field(static=True, default=1)
 
     def __check_init__(self):
@@ -133,8 +129,8 @@ class ProfileTable(eqx.Module):
     Linear interpolation, held constant outside the table.
     """
 
-    position: Float[Array, " n"] = eqx.field(converter=_f)
-    deviation: Float[Array, " n"] = eqx.field(converter=_f)
+    position: Float[Array, " n"] = eqx.field(converter=floats)
+    deviation: Float[Array, " n"] = eqx.field(converter=floats)
 
     def __check_init__(self):
         n = jnp.shape(self.position)

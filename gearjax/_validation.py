@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -32,6 +33,24 @@ class RangeError(ModelError):
 
 def _is_concrete(value) -> bool:
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
+
+
+def namespace(*values):
+    """(jax.numpy, ``values``) under a trace; (NumPy, ``values`` with NumPy leaves) for
+    concrete ones. Reading and checking a model evaluates its geometry, node positions and
+    frames eagerly, where every JAX operation's first use in a process is lowered and compiled
+    (~10 ms each on a CPU, dozens per model: 0.2-0.3 s of every command's second run); NumPy
+    gives the same float64 numbers at once."""
+    if any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(values)):
+        return jnp, values
+    return np, jax.tree.map(np.asarray, values)
+
+
+def floats(x):
+    """``x`` as a float64 JAX array (a model's fields). Concrete values are put on the device as
+    they are: jnp.asarray would lower a conversion for every new shape."""
+    xp, (x,) = namespace(x)
+    return jnp.asarray(x, dtype=float) if xp is jnp else jax.device_put(np.asarray(x, dtype=float))
 
 
 def is_zero(value) -> bool:

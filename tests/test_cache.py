@@ -205,3 +205,27 @@ def test_the_cache_command_reports_and_clears_the_folder(tmp_path):
     assert status == 2 and "--older-than selects what --clear removes" in err
     status, _, err = cache("--clear", "--older-than", "-2")
     assert status == 2 and "-2 is out of range; valid range: >= 0 days" in err
+
+
+# Counts the JAX programs a process lowers while it reads every built-in case.
+READ = """
+import json
+from jax import monitoring
+lowered = []
+monitoring.register_event_duration_secs_listener(
+    lambda name, seconds, **kwargs: lowered.append(name)
+    if name == "/jax/core/compile/jaxpr_to_mlir_module_duration" else None)
+import gearjax as gj
+before = len(lowered)
+for case in gj.list_cases():
+    gj.load_model(case)
+print(json.dumps({"cases": len(gj.list_cases()), "lowered": len(lowered) - before}))
+"""
+
+
+def test_reading_a_model_runs_no_jax_program():
+    """A model's reading and checks are NumPy on its concrete values (``_validation.namespace``):
+    an eager JAX operation costs its first use in every process a lowering and a compile
+    (~10 ms each: 73 of them, 0.6 s, in a second `campbell` run before)."""
+    out = run_python(READ, GEARJAX_CACHE="off")
+    assert out["cases"] >= 5 and out["lowered"] == 0
