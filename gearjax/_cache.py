@@ -195,6 +195,7 @@ def why_none(environ: Mapping[str, str] = os.environ) -> str:
                 "leaves it alone")
     if not jax.config.jax_enable_compilation_cache:
         return "JAX's compilation cache is turned off (jax_enable_compilation_cache)"
-    if cache_dir(environ, sys.platform) is None:
+    path = cache_dir(environ, sys.platform)
+    if path is None:
         return f"{ENV}={environ.get(ENV)!r} turns it off"
-    return f"the folder {cache_dir(environ, sys.platform)} cannot be written"
+    return f"the folder {path} cannot be written"

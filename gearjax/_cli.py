@@ -101,11 +101,15 @@ def _number(text: str, valid: str = "") -> float:
     return value
 
 
-def _speed(text: str) -> float:
-    value = _number(text, "; valid range: >= 0 rpm")
+def _non_negative(text: str, unit: str) -> float:
+    value = _number(text, f"; valid range: >= 0 {unit}")
     if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: >= 0 rpm")
+        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: >= 0 {unit}")
     return value
+
+
+def _speed(text: str) -> float:
+    return _non_negative(text, "rpm")
 
 
 def _integer(text: str, least: int = 1) -> int:
@@ -570,10 +574,7 @@ def _parser() -> _Parser:
 
 
 def _age(text: str) -> float:
-    value = _number(text, "; valid range: >= 0 days")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text} is out of range; valid range: >= 0 days")
-    return value
+    return _non_negative(text, "days")
 
 
 def _load(args):

@@ -190,11 +190,11 @@ def output_rows(reduced):
 
 
 def _outputs(reduced, ts, values, rate, centres, mesh=None):
-    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from ``values``
-    and ``centres``, the combinations of ``output_rows`` with their static values (time, rows:
-    δ and θz apart from the gear centres', which a sweep's statistics may leave unread so that
-    its program drops them), and ``rate``, δ̇ of each pair (time, pairs);
-    ``mesh(ts, theta)`` gives kg and the mesh excitation there
+    """DTE, mesh force and gear-centre LOA/OLOA histories at the saved times from the
+    combinations of ``output_rows`` with their static values: ``values`` δ of each pair and θz
+    of each disk (time, pairs + disks), ``centres`` the gear centres' (time, 4 · pairs), apart
+    so that a sweep whose statistics do not read them drops them; ``rate`` δ̇ of each pair
+    (time, pairs); ``mesh(ts, theta)`` gives kg and the mesh excitation there
     (default: ``mesh_state`` at each). The first pair's under today's keys (``dte``,
     ``mesh_force``, ``loa`` …), every pair's under ``pair_…`` (time, pairs, …)."""
     system = reduced.system

@@ -23,15 +23,21 @@ def _rms(x):
     return jnp.sqrt(jnp.mean((x - jnp.mean(x, axis=0)) ** 2, axis=0))
 
 
+def _centre_rms(out, key: str):
+    """The RMS of gear-centre history ``key``: the harmonic engine's own, exact from its
+    coefficients (``_simulate._solve_harmonic``), where it gave one, so that a sweep's program
+    drops the centres' samples over the hunting period."""
+    return out[key + "_rms_m"] if key + "_rms_m" in out else _rms(out[key])
+
+
 def statistics(out: dict[str, Array]) -> dict[str, Array]:
     """RMS (about the mean) and peak-to-peak of a run's histories, and whether the teeth
     stay in contact (``_simulate.contact_statistics``), in JAX."""
     stats = {
         "dte_rms_m": _rms(out["dte"]),
         "dte_pp_m": jnp.max(out["dte"]) - jnp.min(out["dte"]),
-        # the harmonic engine's own, exact from its coefficients (``_simulate._solve_harmonic``)
-        "loa_rms_m": out["loa_rms_m"] if "loa_rms_m" in out else _rms(out["loa"]),
-        "oloa_rms_m": out["oloa_rms_m"] if "oloa_rms_m" in out else _rms(out["oloa"]),
+        "loa_rms_m": _centre_rms(out, "loa"),
+        "oloa_rms_m": _centre_rms(out, "oloa"),
         "mesh_force_rms_n": _rms(out["mesh_force"]),
         # every pair's (pairs,), the first pair's as above
         "pair_dte_rms_m": _rms(out["pair_dte"]),
@@ -41,10 +47,8 @@ def statistics(out: dict[str, Array]) -> dict[str, Array]:
         "pair_mesh_force_min_n": jnp.min(out["pair_mesh_force"], axis=0),
         "pair_mesh_force_max_n": jnp.max(out["pair_mesh_force"], axis=0),
         "pair_tension_fraction": jnp.mean(out["pair_mesh_force"] < 0, axis=0),
-        # (pairs, 2 gears), each in its pair's frame; without their histories a sweep's
-        # program drops the gear centres' samples over the hunting period
-        **{key: out[key] if key in out else _rms(out[key[:-6]])
-           for key in ("pair_loa_rms_m", "pair_oloa_rms_m")},
+        "pair_loa_rms_m": _centre_rms(out, "pair_loa"),  # (pairs, 2 gears), in each pair's frame
+        "pair_oloa_rms_m": _centre_rms(out, "pair_oloa"),
         **contact_statistics(out["mesh_force"]),
         "status": out["status"],
         "steps": out["steps"],
