@@ -56,8 +56,9 @@ class Settings:
     """Integration settings (static: they fix the shape of the computation).
 
     ``cutoff_hz``: keep flexible modes below it (None: twice the highest mesh
-    frequency of the run, at least 2 kHz), plus residual-flexibility Ritz vectors
-    for the mesh and gear-centre loads (``_dynamics._residual_modes``). ``rtol``/``atol``: diffrax PID
+    frequency of the run, at least 2 kHz) and more up to a multiple of eight (``retained``),
+    plus residual-flexibility Ritz vectors for the mesh and gear-centre loads
+    (``_dynamics._residual_modes``). ``rtol``/``atol``: diffrax PID
     tolerances on the scaled state (ωη, η̇). ``periods``: hunting periods analysed.
     ``samples_per_mesh``: output samples per mesh period. ``solver``: "tsit5"
     (explicit, default) or "kvaerno5" (implicit). ``adjoint``: how ``jax.grad``/``jacfwd``
@@ -408,7 +409,10 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1, varied=()) 
         check_line_count(pair_state(system, pair)[0], f"pair '{pair.name}'")
     survey = undamped_spectrum(system)
     check_supports(system, survey)
-    n_rigid, n_keep = mode_count(system, cutoff, survey)
+    n_rigid, below_cutoff = mode_count(system, cutoff, survey)
+    n_keep = retained(system, survey, n_rigid, below_cutoff)
+    if n_keep > below_cutoff and _undamped(*modal_damping(system, n_rigid, n_keep)[1:3]).size:
+        n_keep = below_cutoff  # a mode above the cut-off that the loads reach and no damping does
     revolutions = hunting_revolutions(system) * settings.periods
     revolution = 2 * np.pi / (ratio * speeds.min())
     samples = revolutions * z1 * settings.samples_per_mesh
@@ -449,6 +453,36 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1, varied=()) 
                 "depend on the hunting period), or set max_steps")
         max_steps = int(min(MAX_STEPS, 200 * cutoff * span + 20_000))
     return Plan(n_rigid, n_keep, max_steps, revolutions, samples, cross_coupled(system))
+
+
+MODE_BUCKET = 8
+"""The retained flexible modes end at or below a multiple of this many (``retained``)."""
+
+CLUSTER = 1e-3
+"""Natural frequencies closer than this, relative, are one cluster (a repeated mode)."""
+
+
+def retained(system, survey, n_rigid: int, below_cutoff: int) -> int:
+    """The flexible modes a run retains: beyond the ``below_cutoff`` below the cut-off, up to
+    the last end of a cluster of repeated modes (``CLUSTER``) at or below the next multiple of
+    ``MODE_BUCKET``, so that the speeds and designs whose cut-off takes in a mode or two more
+    share one compiled program (yu2017 keeps 10–15 modes below the cut-off from 400 to 3000
+    rpm, and 15 at all of them). A cluster is never split: the basis of a repeated mode's part
+    is arbitrary, and the rest of it would fall to the residual vectors, so the response would
+    depend on round-off. The modes added only sharpen the reduction. At most as many as leave
+    each residual vector a dropped mode (``_dynamics._residual_modes``)."""
+    f = np.sqrt(np.clip(survey.eigenvalues[n_rigid:], 0, None))
+    directions = len(system.pairs) + 2 * len(system.disks) + (
+        2 * len(system.bearings) if cross_coupled(system) else 0)
+    top = min(-(-below_cutoff // MODE_BUCKET) * MODE_BUCKET, len(f) - directions)
+    ends = [k for k in range(below_cutoff + 1, top + 1) if f[k] > f[k - 1] * (1 + CLUSTER)]
+    return ends[-1] if ends else below_cutoff
+
+
+def _undamped(zeta, reach) -> np.ndarray:
+    """The modes that a load reaches and no damping does, from ``modal_damping``'s ζ and reach."""
+    zeta, reach = np.asarray(zeta), np.asarray(reach)
+    return np.flatnonzero((reach > REACHED) & (zeta <= UNDAMPED))
 
 
 def batch_size(system, run: Plan, chunk: int) -> int:
@@ -526,7 +560,7 @@ def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> tup
     omega, zeta, reach, decay = (np.asarray(x) for x in modal_damping(system, n_rigid, n_keep))
     rayleigh = system.damping.model == "rayleigh"
     source = "damping.ratios" if rayleigh else "damping.mesh_ratio or bearing damping"
-    stuck = np.flatnonzero((reach > REACHED) & (zeta <= UNDAMPED))
+    stuck = _undamped(zeta, reach)
     if stuck.size:
         growing = stuck[zeta[stuck] < -UNDAMPED]
         # the most negatively damped mode, else the lowest undamped one

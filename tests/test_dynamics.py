@@ -199,6 +199,34 @@ def test_modal_truncation_converges():
     assert gj_rms(coarse.dte) == pytest.approx(gj_rms(fine.dte), rel=5e-3)
 
 
+def test_retained_modes_are_shared_by_speeds_and_sharpen_the_reduction(monkeypatch):
+    """yu2017 from 400 to 3000 rpm: 10 to 15 modes lie below the cut-off (twice the mesh
+    frequency, at least 2 kHz), and every speed retains the same 15, so that one compiled
+    program serves them. 16 would split the 5340 Hz triple of repeated modes. The modes added
+    bring the mesh-force RMS at 1200 rpm from 1.1 % to 1e-4 of its value at a 9 kHz cut-off."""
+    import gearjax._simulate as simulate_module
+    from gearjax._dynamics import undamped_spectrum
+    from gearjax._units import rpm_to_rad_per_s
+
+    system, settings = gj.load_model("yu2017"), simulate_module.Settings()
+    speeds = rpm_to_rad_per_s(np.linspace(400.0, 3000.0, 10))
+    cutoffs = np.maximum(2 * simulate_module.mesh_frequencies(system, speeds)[:, 0], 2000.0)
+    below = [mode_count(system, cutoff)[1] for cutoff in cutoffs]
+    assert below == [10] * 5 + [11, 14, 14, 15, 15]
+    assert {simulate_module.plan(system, settings, w).n_keep for w in speeds} == {15}
+    spectrum = undamped_spectrum(system)
+    f = np.sqrt(spectrum.eigenvalues[spectrum.rigid.count:]) / (2 * np.pi)
+    assert f[15] == pytest.approx(f[16], rel=1e-9) and f[14] < 0.9 * f[15]
+
+    def force(**settings):
+        return simulate(system, rpm=1200.0, **settings).summary()["mesh_force_rms_n"]
+
+    converged, rounded = force(cutoff_hz=9000.0), force()
+    monkeypatch.setattr(simulate_module, "MODE_BUCKET", 1)  # the modes below the cut-off alone
+    alone = force()
+    assert abs(rounded / converged - 1) < 3e-4 and abs(alone / converged - 1) > 5e-3
+
+
 def test_failed_integration_raises():
     with pytest.raises(IntegrationError, match="time integration failed"):
         simulate(pair_system(ecc=30e-6, ef=3e-6), max_steps=20, method="time")

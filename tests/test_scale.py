@@ -71,14 +71,14 @@ def test_four_devices_write_the_one_device_file(reference, tmp_path):
     assert grid.shape == (2, 2, 2) and not np.any(grid.status)
     assert np.all(np.isfinite(grid.stats["dte_rms_m"]))
     # a process started with one CPU device splits XLA's threads otherwise (its sums round
-    # otherwise in the last bits), whatever the sharding
+    # otherwise in the last bits, 2.4e-13 of the smallest OLOA RMS), whatever the sharding
     one = _grid_of(reference, tmp_path)
     np.testing.assert_array_equal(grid.status, one.status)
     for key, values in grid.stats.items():
         if key == "residual":  # a norm of round-off, ~1e-14: to its own size
             np.testing.assert_allclose(values, one.stats[key], rtol=0, atol=1e-15)
         else:
-            np.testing.assert_allclose(values, one.stats[key], rtol=1e-13, atol=0, err_msg=key)
+            np.testing.assert_allclose(values, one.stats[key], rtol=1e-12, atol=0, err_msg=key)
 
 
 def _grid_of(data: bytes, folder):

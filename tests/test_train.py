@@ -115,10 +115,13 @@ def test_model_file_input_and_output_round_trip(train):
 BEFORE = {
     "yu2017_modal": [635.6294014570948, 676.2467950479646, 742.7687325335678, 842.6361730901905,
                      1647.3785577335993, 3047.1779577647726],
-    "harmonic": {"dte_rms_m": 3.321895811231128e-05, "dte_pp_m": 0.0001124564310773642,
-                 "mesh_force_rms_n": 161.33080460797524, "mesh_force_mean_n": 2323.372789217845,
-                 "loa_rms_m": [2.218527162976012e-06, 2.179124072688645e-06],
-                 "oloa_rms_m": [5.549697870681565e-08, 5.421325610433337e-08]},
+    # with 15 retained modes, the 10 below the cut-off rounded up to a cluster's end
+    # (_simulate.retained); with the 10 alone the mesh-force RMS was 161.33 N, 1.1 % below the
+    # converged 163.140 N (cut-off 9 kHz), and the DTE RMS 3.6e-5 low
+    "harmonic": {"dte_rms_m": 3.3220140439858e-05, "dte_pp_m": 0.000112487239848739,
+                 "mesh_force_rms_n": 163.1234383911278, "mesh_force_mean_n": 2323.373208929604,
+                 "loa_rms_m": [2.218746690355365e-06, 2.1798342025947163e-06],
+                 "oloa_rms_m": [5.4861968549320356e-08, 5.356085934789188e-08]},
 }
 
 
@@ -128,8 +131,10 @@ def test_one_pair_results_are_unchanged():
     # to the rounding of the assembly's compiled program, which fuses its sums otherwise than op by op
     np.testing.assert_allclose(f[[1, 2, 3, 4, 7, 11]], BEFORE["yu2017_modal"], rtol=1e-11)
     summary = gj.simulate(yu, rpm=1200).summary()
+    # to the rounding of the compiled programs, which the Newton iterations carry into the
+    # small OLOA motion (2.6e-10 between a process with the suite's cache and one without)
     for key, value in BEFORE["harmonic"].items():
-        np.testing.assert_allclose(summary[key], value, rtol=1e-12, err_msg=key)
+        np.testing.assert_allclose(summary[key], value, rtol=1e-9, err_msg=key)
 
 
 # --------------------------------------------------------------------------- the engines on trains
@@ -204,10 +209,9 @@ def test_torus_statistics_equal_the_trajectory_s(stiff_meshes, monkeypatch):
         np.testing.assert_allclose(a[key], b[key], rtol=1e-7, err_msg=key)
     # the force: other samples of the kinked ē(ξ) (72 and 32 a mesh period; measured 5e-4)
     _compare(a, b, 2e-3, ("mesh_force_rms_n", "mesh_force_mean_n"))
-    # the peak-to-peak: the grid's and one turn's samples miss a little of the 41 turns' peak
-    # (measured 1.0 %)
+    # the peak-to-peak: the torus grid's samples and the 41 turns' are other points of the same
+    # torus (measured −1.0 % and +0.5 %)
     _compare(a, b, 2e-2, ("dte_pp_m",))
-    assert all(a["pairs"][n]["dte_pp_m"] <= b["pairs"][n]["dte_pp_m"] for n in a["pairs"])
 
 
 def test_an_eccentricity_without_its_shaft_angle_is_a_failed_run(stiff_meshes):
@@ -258,10 +262,10 @@ def test_decoupled_stages_leave_stage_1_as_a_single_stage():
                       pairs=(base.pairs[0], weak), **common)
     single = gj.System(shafts=base.shafts[:2], disks=base.disks[:3], pairs=base.pairs[:1],
                        bearings=tuple(b for b in bearings if b.shaft < 2), **common)
-    options = dict(rpm=3000, harmonics=16, cutoff_hz=20000.0)
+    options = dict(rpm=3000, harmonics=16, cutoff_hz=23000.0)  # 64 and 48 modes
     a, b = gj.simulate(train, **options).summary(), gj.simulate(single, **options).summary()
-    np.testing.assert_allclose(a["dte_rms_m"], b["dte_rms_m"], rtol=1e-4)  # measured 6e-6
-    for key in ("dte_pp_m", "mesh_force_rms_n", "loa_rms_m", "oloa_rms_m"):  # 2e-5 to 2.5e-4
+    np.testing.assert_allclose(a["dte_rms_m"], b["dte_rms_m"], rtol=1e-4)  # measured 3e-6
+    for key in ("dte_pp_m", "mesh_force_rms_n", "loa_rms_m", "oloa_rms_m"):  # 2e-6 to 3.8e-4
         np.testing.assert_allclose(a[key], b[key], rtol=1e-3, err_msg=key)
 
 
