@@ -458,13 +458,16 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1, varied=()) 
 MODE_BUCKET = 8
 """The retained flexible modes end at or below a multiple of this many (``retained``)."""
 
-CLUSTER = 1e-3
-"""Natural frequencies closer than this, relative, are one cluster (a repeated mode)."""
+CLUSTER = 1e-2
+"""Natural frequencies closer than this, relative, are one cluster (``retained`` never splits
+one): repeated modes, and close ones, between which a cut leaves the Newton systems
+ill-conditioned (reducer2 split between 2965 and 2986 Hz: its implicit gradient and central
+differences of separate solves 3e-5 apart, 3e-6 without the split)."""
 
 
 def retained(system, survey, n_rigid: int, below_cutoff: int) -> int:
     """The flexible modes a run retains: beyond the ``below_cutoff`` below the cut-off, up to
-    the last end of a cluster of repeated modes (``CLUSTER``) at or below the next multiple of
+    the last end of a cluster of repeated or close modes (``CLUSTER``) at or below the next multiple of
     ``MODE_BUCKET``, so that the speeds and designs whose cut-off takes in a mode or two more
     share one compiled program (yu2017 keeps 10–15 modes below the cut-off from 400 to 3000
     rpm, and 15 at all of them). A cluster is never split: the basis of a repeated mode's part
