@@ -181,6 +181,10 @@ class Spectrum:
     mesh_rigid: np.ndarray
     mean_kg: np.ndarray
 
+    def flexible_hz(self, n_rigid: int) -> np.ndarray:
+        """The natural frequencies [Hz] above the ``n_rigid`` rigid-body modes, ascending."""
+        return np.sqrt(np.clip(self.eigenvalues[n_rigid:], 0, None)) / (2 * np.pi)
+
 
 def undamped_spectrum(system) -> Spectrum:
     """The ``Spectrum`` of a concrete ``system`` (one compiled assembly and eigen solve)."""
@@ -199,7 +203,7 @@ def mode_count(system, cutoff_hz: float, survey: Spectrum | None = None) -> tupl
     survey = survey or undamped_spectrum(system)
     lam = survey.eigenvalues
     n_rigid = checked_rigid_count(lam, survey.rigid.count)
-    f = np.sqrt(np.clip(lam[n_rigid:], 0, None)) / (2 * np.pi)
+    f = survey.flexible_hz(n_rigid)
     n_keep = int(np.sum(f < cutoff_hz))
     if len(f) < max(system.damping.modes):
         raise ModelError(f"damping.modes = {system.damping.modes}: the system has only {len(f)} "
@@ -339,6 +343,11 @@ def _damped_modal_damping(r):
     reach = np.max(power / np.maximum(np.max(power, axis=1, keepdims=True), 1e-300), axis=0)
     zeta = -s.real / np.maximum(np.abs(s), 1e-300)
     return np.abs(s.imag), zeta, reach, decay
+
+
+def load_direction_count(system, bearings: bool = False) -> int:
+    """The columns of ``load_directions``."""
+    return len(system.pairs) + 2 * (len(system.disks) + (len(system.bearings) if bearings else 0))
 
 
 def load_directions(system, mats, bearings: bool = False) -> Float[Array, "q r"]:

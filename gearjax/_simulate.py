@@ -37,6 +37,7 @@ from ._dynamics import (
     check_supports,
     cross_coupled,
     has_backlash,
+    load_direction_count,
     mesh_state,
     modal_damping,
     mode_count,
@@ -411,12 +412,15 @@ def plan(system, settings: Settings, speeds=None, *, batch: int = 1, varied=()) 
     check_supports(system, survey)
     n_rigid, below_cutoff = mode_count(system, cutoff, survey)
     n_keep = retained(system, survey, n_rigid, below_cutoff)
-    if n_keep > below_cutoff and _undamped(*modal_damping(system, n_rigid, n_keep)[1:3]).size:
-        n_keep = below_cutoff  # a mode above the cut-off that the loads reach and no damping does
+    damping = modal_damping(system, n_rigid, n_keep)
+    if n_keep > below_cutoff and _undamped(*damping[1:3]).size:
+        # a mode above the cut-off that the loads reach and no damping does
+        n_keep = below_cutoff
+        damping = modal_damping(system, n_rigid, n_keep)
     revolutions = hunting_revolutions(system) * settings.periods
     revolution = 2 * np.pi / (ratio * speeds.min())
     samples = revolutions * z1 * settings.samples_per_mesh
-    decay, top = _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution)
+    decay, top = _check_damping(system, settings, damping, cutoff, revolution)
     if settings.method == "harmonic":
         later = [pair.name for pair in system.pairs[1:] if pair.contact == "backlash"]
         if later:
@@ -474,10 +478,9 @@ def retained(system, survey, n_rigid: int, below_cutoff: int) -> int:
     is arbitrary, and the rest of it would fall to the residual vectors, so the response would
     depend on round-off. The modes added only sharpen the reduction. At most as many as leave
     each residual vector a dropped mode (``_dynamics._residual_modes``)."""
-    f = np.sqrt(np.clip(survey.eigenvalues[n_rigid:], 0, None))
-    directions = len(system.pairs) + 2 * len(system.disks) + (
-        2 * len(system.bearings) if cross_coupled(system) else 0)
-    top = min(-(-below_cutoff // MODE_BUCKET) * MODE_BUCKET, len(f) - directions)
+    f = survey.flexible_hz(n_rigid)
+    top = min(-(-below_cutoff // MODE_BUCKET) * MODE_BUCKET,
+              len(f) - load_direction_count(system, cross_coupled(system)))
     ends = [k for k in range(below_cutoff + 1, top + 1) if f[k] > f[k - 1] * (1 + CLUSTER)]
     return ends[-1] if ends else below_cutoff
 
@@ -552,15 +555,16 @@ def harmonic_groups(system, settings: Settings, speeds, run: Plan) -> list[tuple
             for c in np.unique(counts)]
 
 
-def _check_damping(system, settings, n_rigid, n_keep, cutoff, revolution) -> tuple[float, float]:
+def _check_damping(system, settings, damping, cutoff, revolution) -> tuple[float, float]:
     """The decay rate σmin [1/s] of the settling rule, once the transient is known to die out,
-    and the highest retained natural frequency [rad/s].
+    and the highest retained natural frequency [rad/s]; ``damping``: ``modal_damping`` of the
+    retained modes.
 
     The run starts at rest in the static deflection and discards max(revolutions,
     6/σmin) as transient; an undamped (or negatively damped) mode that a load reaches
     never settles, and its start transient would be reported as steady state.
     """
-    omega, zeta, reach, decay = (np.asarray(x) for x in modal_damping(system, n_rigid, n_keep))
+    omega, zeta, reach, decay = (np.asarray(x) for x in damping)
     rayleigh = system.damping.model == "rayleigh"
     source = "damping.ratios" if rayleigh else "damping.mesh_ratio or bearing damping"
     stuck = _undamped(zeta, reach)

@@ -215,7 +215,7 @@ def test_retained_modes_are_shared_by_speeds_and_sharpen_the_reduction(monkeypat
     assert below == [10] * 5 + [11, 14, 14, 15, 15]
     assert {simulate_module.plan(system, settings, w).n_keep for w in speeds} == {15}
     spectrum = undamped_spectrum(system)
-    f = np.sqrt(spectrum.eigenvalues[spectrum.rigid.count:]) / (2 * np.pi)
+    f = spectrum.flexible_hz(spectrum.rigid.count)
     assert f[15] == pytest.approx(f[16], rel=1e-9) and f[14] < 0.9 * f[15]
 
     def force(**settings):
